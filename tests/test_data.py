@@ -16,10 +16,11 @@ DATA = os.environ.get("ZONOJAX_DATA", str(Path(__file__).resolve().parents[2] / 
 def _plain_count(path, seq=16, obs=8, radius=4.0):
     """Windows and windows-with-neighbours, by dictionaries and loops only."""
     where = defaultdict(dict)  # frame -> ped -> (x, y)
-    for line in open(path):
-        f = line.split()
-        if f:
-            where[int(float(f[0]))][int(float(f[1]))] = (float(f[2]), float(f[3]))
+    with open(path) as fh:
+        for line in fh:
+            f = line.split()
+            if f:
+                where[int(float(f[0]))][int(float(f[1]))] = (float(f[2]), float(f[3]))
     windows = with_nb = 0
     for f0 in sorted(where):
         frames = [f0 + 10 * k for k in range(seq)]

@@ -19,8 +19,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -96,10 +97,10 @@ class Windows(NamedTuple):
     def __len__(self) -> int:
         return self.past.shape[0]
 
-    def take(self, idx) -> "Windows":
+    def take(self, idx) -> Windows:
         return Windows(*(a[idx] for a in self))
 
-    def with_neighbors(self) -> "Windows":
+    def with_neighbors(self) -> Windows:
         """Only the windows with at least one neighbour (ESN's samples)."""
         return self.take(np.flatnonzero(self.neighbors_mask.any(axis=1)))
 

@@ -33,7 +33,7 @@ g_4y]``. Centres are absolute (relative to the agent's current position), in met
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import flax.linen as nn
 import jax

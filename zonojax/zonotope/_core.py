@@ -38,7 +38,7 @@ class Zonotope:
     def batch_shape(self) -> tuple[int, ...]:
         return jnp.broadcast_shapes(self.center.shape[:-1], self.generators.shape[:-2])
 
-    def __getitem__(self, idx) -> "Zonotope":
+    def __getitem__(self, idx) -> Zonotope:
         return Zonotope(self.center[idx], self.generators[idx])
 
 

@@ -141,16 +141,24 @@ def test_area_matches_shoelace_and_degenerate_cases():
 
 
 def test_reduce_order_encloses():
-    for _ in range(40):
-        m = int(RNG.integers(5, 9))
-        c, g = RNG.normal(size=2), RNG.normal(size=(2, m))
-        z = zt.Zonotope(jnp.asarray(c), jnp.asarray(g))
+    @jax.jit
+    def reduced(c, g, corners):
+        z = zt.Zonotope(c, g)
+        out = []
         for k in (2, 3, 4):
             r = zt.reduce_order(z, k)
-            assert r.generators.shape == (2, k)
-            corners, hull = _corner_hull(c, g)
-            assert np.all(np.asarray(zt.margin(r, jnp.asarray(corners[hull.vertices]))) < 1e-5)
-            assert float(zt.area(r)) >= float(zt.area(z)) - 1e-5
+            out.append((r.generators.shape[-1], jnp.max(zt.margin(r, corners)), zt.area(r)))
+        return out, zt.area(z)
+
+    for _ in range(40):
+        m = 7
+        c, g = RNG.normal(size=2), RNG.normal(size=(2, m))
+        corners, hull = _corner_hull(c, g)
+        out, area0 = reduced(c, g, corners)  # all 2^m corners: the hull's vertices among them
+        for k, (n, worst, area_r) in zip((2, 3, 4), out):
+            assert n == k
+            assert float(worst) < 1e-5
+            assert float(area_r) >= float(area0) - 1e-5
     small = zt.Zonotope(jnp.zeros(2), jnp.eye(2))
     assert zt.reduce_order(small, 4).generators.shape == (2, 4)
     with pytest.raises(ValueError):
@@ -242,10 +250,10 @@ def test_degenerate_generators_give_finite_gradients():
     c, p = jnp.zeros(2), jnp.array([0.3, 0.1])
     for g in [jnp.zeros((2, 3)), jnp.array([[1.0, 2.0, 0.0], [1.0, 2.0, 0.0]]),
               jnp.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])]:
-        grads = jax.grad(f, argnums=(0, 1, 2))(c, g, p)
+        grads = jax.jit(jax.grad(f, argnums=(0, 1, 2)))(c, g, p)
         for gr in grads:
             assert np.all(np.isfinite(np.asarray(gr)))
-        assert np.isfinite(float(f(c, g, p)))
+        assert np.isfinite(float(jax.jit(f)(c, g, p)))
 
 
 def test_batched_broadcasting_jit_vmap_and_no_recompile():

@@ -26,8 +26,22 @@ ESN, the ego agent (robot), coordinates relative to its current position:
     the last layer therefore has 2 x 16 outputs.
   * ``D_latent 36->128->64->128->70``: ``[F_cond, z]`` -> 7 zonotopes.
 
-Output layout of the 70 numbers, per zonotope ``i``: ``[c_x, c_y, g_1x, g_1y, ..., g_4x,
-g_4y]``. Centres are absolute (relative to the agent's current position), in metres.
+Output layout of the 70 numbers, per zonotope ``i``: ``[d_x, d_y, g_1x, g_1y, ..., g_4x,
+g_4y]``. The generators are used as they come (metres). The centres are *residuals around
+constant velocity, accumulated*: with ``v`` the agent's per-step velocity (PPN: its last
+observed displacement ``past[-1] - past[-2]``; ESN: its given next displacement
+``ego_next``),
+
+    c_i = (i + 1.5) v + sum_{j <= i} d_j,      i = 0 .. 6,
+
+which is where the midpoint of waypoints ``i`` and ``i + 1`` lies when walking at constant
+velocity (waypoint ``k`` at ``(k + 1) v``). PPN's endpoint is likewise ``end_hat = 8 v +
+D_latent(...)``. This keeps Table I's layers unchanged; it only fixes what their raw outputs
+mean (a better-conditioned target than absolute positions). Centres are relative to the
+agent's current position, in metres.
+
+Latent at test time: ``z = 0`` is the prior mean; :func:`sample_latent` draws ``z ~ N(0,
+scale^2 I)`` (the authors sampled PPN with ``scale = 1.3``).
 """
 
 from __future__ import annotations
@@ -61,11 +75,28 @@ class MLP(nn.Module):
         return x
 
 
-def _to_zonotopes(raw: jax.Array) -> Zonotope:
+# (i + 1.5) for i = 0..6: constant-velocity midpoint of waypoints i and i + 1, in steps.
+_CV_MID_STEPS = jnp.arange(N_ZONOTOPES, dtype=jnp.float32) + 1.5
+
+
+def _to_zonotopes(raw: jax.Array, velocity: jax.Array) -> Zonotope:
+    """``raw (..., 70)``, ``velocity (..., 2)`` -> 7 zonotopes (see the module docstring)."""
     raw = raw.reshape(raw.shape[:-1] + (N_ZONOTOPES, 2 + 2 * N_GENERATORS))
-    center = raw[..., :2]
+    offsets = jnp.cumsum(raw[..., :2], axis=-2)
+    center = _CV_MID_STEPS.astype(raw.dtype)[:, None] * velocity[..., None, :] + offsets
     gens = raw[..., 2:].reshape(raw.shape[:-1] + (N_GENERATORS, 2))
     return Zonotope(center, jnp.swapaxes(gens, -1, -2))
+
+
+def observed_velocity(past: jax.Array) -> jax.Array:
+    """``(..., 8, 2)`` past -> ``(..., 2)`` last observed displacement (m per 0.4 s step)."""
+    return past[..., -1, :] - past[..., -2, :]
+
+
+def sample_latent(key: jax.Array, shape: tuple[int, ...] = (), scale: float = 1.0,
+                  dtype=jnp.float32) -> jax.Array:
+    """``z ~ N(0, scale^2 I)`` of shape ``shape + (16,)``; ``scale = 0`` gives the prior mean."""
+    return scale * jax.random.normal(key, tuple(shape) + (LATENT_DIM,), dtype)
 
 
 def _reparameterize(mu, logvar, key):
@@ -99,24 +130,26 @@ class PPN(nn.Module):
         mu, logvar = jnp.split(self.E_latent(jnp.concatenate([cond, self.E_end(end)], -1)), 2, -1)
         return mu, logvar
 
-    def decode_end(self, cond, z):
-        return self.D_latent(jnp.concatenate([cond, z], axis=-1))
+    def decode_end(self, cond, z, velocity):
+        return (N_ZONOTOPES + 1) * velocity + self.D_latent(jnp.concatenate([cond, z], axis=-1))
 
-    def future(self, cond, end_hat):
+    def future(self, cond, end_hat, velocity):
         raw = self.P_future(jnp.concatenate([cond, self.E_end(end_hat), end_hat], axis=-1))
-        return _to_zonotopes(raw)
+        return _to_zonotopes(raw, velocity)
 
     def __call__(self, past, robot_next, end, key):
         """Training pass: ``(zonotopes, end_hat, mu, logvar)``."""
         cond = self.condition(past, robot_next)
+        vel = observed_velocity(past)
         mu, logvar = self.encode(cond, end)
-        end_hat = self.decode_end(cond, _reparameterize(mu, logvar, key))
-        return self.future(cond, end_hat), end_hat, mu, logvar
+        end_hat = self.decode_end(cond, _reparameterize(mu, logvar, key), vel)
+        return self.future(cond, end_hat, vel), end_hat, mu, logvar
 
     def predict(self, past, robot_next, z):
         cond = self.condition(past, robot_next)
-        end_hat = self.decode_end(cond, z)
-        return self.future(cond, end_hat), end_hat
+        vel = observed_velocity(past)
+        end_hat = self.decode_end(cond, z, vel)
+        return self.future(cond, end_hat, vel), end_hat
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,17 +183,17 @@ class ESN(nn.Module):
         )
         return mu, logvar
 
-    def decode(self, cond, z):
-        return _to_zonotopes(self.D_latent(jnp.concatenate([cond, z], axis=-1)))
+    def decode(self, cond, z, ego_next):
+        return _to_zonotopes(self.D_latent(jnp.concatenate([cond, z], axis=-1)), ego_next)
 
     def __call__(self, goal, neighbor_points, ego_next, future, key):
         """Training pass: ``(zonotopes, mu, logvar)``."""
         cond = self.condition(goal, neighbor_points, ego_next)
         mu, logvar = self.encode(cond, future)
-        return self.decode(cond, _reparameterize(mu, logvar, key)), mu, logvar
+        return self.decode(cond, _reparameterize(mu, logvar, key), ego_next), mu, logvar
 
     def predict(self, goal, neighbor_points, ego_next, z):
-        return self.decode(self.condition(goal, neighbor_points, ego_next), z)
+        return self.decode(self.condition(goal, neighbor_points, ego_next), z, ego_next)
 
 
 def init_ppn(key: jax.Array):

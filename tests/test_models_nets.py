@@ -1,0 +1,205 @@
+"""PPN/ESN networks: shapes, output parameterisation, jit/vmap/grad, shipped weights."""
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax.core import unfreeze
+
+from zonojax.data import Windows
+from zonojax.models import (
+    LATENT_DIM,
+    check_subset,
+    esn_arrays,
+    esn_predict,
+    evaluate_esn,
+    evaluate_ppn,
+    init_esn,
+    init_ppn,
+    load_card,
+    load_pretrained,
+    ppn_arrays,
+    ppn_predict,
+    predict_neighbors,
+    sample_latent,
+)
+
+HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
+FIXTURE = Path(__file__).parent / "data" / "univ_test_subset.npz"
+
+
+def fixture_windows() -> Windows:
+    d = np.load(FIXTURE)
+    return Windows(**{k: d[k] for k in Windows._fields})
+
+
+def _zero_last(params, module, layer):
+    p = unfreeze(params)
+    last = p["params"][module][layer]
+    last["kernel"] = jnp.zeros_like(last["kernel"])
+    last["bias"] = jnp.zeros_like(last["bias"])
+    return p
+
+
+def test_shapes_and_pytree():
+    pp, pe = init_ppn(jax.random.PRNGKey(0)), init_esn(jax.random.PRNGKey(1))
+    assert set(pp["params"]) == {"E_ped", "E_end", "E_nxt", "E_latent", "D_latent", "P_future"}
+    assert set(pe["params"]) == {"E_goal", "E_future", "E_nxt", "E_traj", "E_latent",
+                                 "D_latent"}
+    # Table I widths
+    assert pp["params"]["P_future"]["dense_0"]["kernel"].shape == (50, 32)
+    assert pp["params"]["E_latent"]["dense_0"]["kernel"].shape == (48, 8)
+    assert pe["params"]["D_latent"]["dense_0"]["kernel"].shape == (36, 128)
+    assert pe["params"]["D_latent"]["dense_3"]["kernel"].shape == (128, 70)
+    zon, end = ppn_predict(pp, jnp.zeros((3, 5, 8, 2)), jnp.zeros((3, 5, 2)),
+                           jnp.zeros((3, 5, LATENT_DIM)))
+    assert zon.center.shape == (3, 5, 7, 2) and zon.generators.shape == (3, 5, 7, 2, 4)
+    assert end.shape == (3, 5, 2)
+    ze = esn_predict(pe, jnp.zeros((4, 2)), jnp.zeros((4, 8, 2)), jnp.zeros((4, 2)),
+                     jnp.zeros((4, LATENT_DIM)))
+    assert ze.center.shape == (4, 7, 2) and ze.generators.shape == (4, 7, 2, 4)
+
+
+def test_output_is_residual_around_constant_velocity():
+    """With the last layers zeroed, centres are the constant-velocity midpoints."""
+    rng = np.random.default_rng(0)
+    pp = _zero_last(init_ppn(jax.random.PRNGKey(0)), "P_future", "dense_3")
+    pp = _zero_last(pp, "D_latent", "dense_3")
+    past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
+    v = np.asarray(past[:, -1] - past[:, -2])
+    zon, end = ppn_predict(pp, past, jnp.ones((6, 2)), jnp.zeros((6, LATENT_DIM)))
+    ref = (np.arange(7)[None, :, None] + 1.5) * v[:, None]
+    np.testing.assert_allclose(zon.center, ref, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(end, 8 * v, rtol=1e-5, atol=1e-6)
+    assert float(jnp.abs(zon.generators).max()) == 0.0
+    pe = _zero_last(init_esn(jax.random.PRNGKey(1)), "D_latent", "dense_3")
+    nxt = jnp.asarray(rng.normal(size=(6, 2)), jnp.float32)
+    ze = esn_predict(pe, jnp.ones((6, 2)), jnp.ones((6, 8, 2)), nxt, jnp.zeros((6, 16)))
+    np.testing.assert_allclose(ze.center, (np.arange(7)[None, :, None] + 1.5)
+                               * np.asarray(nxt)[:, None], rtol=1e-5, atol=1e-6)
+
+
+def test_jit_vmap_and_no_recompile():
+    pe = load_pretrained("esn", "univ")
+    traces = []
+
+    @jax.jit
+    def f(goal, pts, nxt):
+        traces.append(1)
+        return esn_predict(pe, goal, pts, nxt, jnp.zeros(goal.shape[:-1] + (16,))).center
+
+    rng = np.random.default_rng(0)
+    g, p, n = (jnp.asarray(rng.normal(size=s), jnp.float32)
+               for s in ((5, 2), (5, 8, 2), (5, 2)))
+    a = f(g, p, n)
+    b = f(g + 1, p, n)
+    assert len(traces) == 1 and not np.allclose(a, b)
+    one = jax.vmap(lambda gg, pp_, nn: f(gg[None], pp_[None], nn[None])[0])(g, p, n)
+    np.testing.assert_allclose(one, a, rtol=1e-5, atol=1e-6)
+
+
+def test_gradients_through_mpc_inputs():
+    """d(ESN output)/d(ego step), through PPN's neighbour predictions too: finite,
+    non-zero, and matching central finite differences (float64)."""
+    w = fixture_windows().take(np.arange(3))
+    pp, pe = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
+    with jax.experimental.enable_x64():
+        pp64 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), pp)
+        pe64 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), pe)
+        nb_past = jnp.asarray(w.neighbors_past, jnp.float64)
+        mask = jnp.asarray(w.neighbors_mask)
+        goal = jnp.asarray(w.goal, jnp.float64)
+
+        def out(step):
+            zons, pts = predict_neighbors(pp64, nb_past, mask, step)
+            ze = esn_predict(pe64, goal, pts, step, jnp.zeros((3, 16), jnp.float64))
+            return jnp.sum(ze.center ** 2) + jnp.sum(ze.generators) + jnp.sum(zons.center)
+
+        step = jnp.asarray(w.next_disp, jnp.float64)
+        g = jax.grad(out)(step)
+        assert np.all(np.isfinite(g)) and float(jnp.abs(g).min()) > 0
+        eps = 1e-6
+        fd = np.zeros_like(np.asarray(g))
+        for i in range(3):
+            for j in range(2):
+                e = jnp.zeros_like(step).at[i, j].set(eps)
+                fd[i, j] = (out(step + e) - out(step - e)) / (2 * eps)
+        np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6)
+        # every ESN input the MPC may move gets a non-zero gradient
+        pts = predict_neighbors(pp64, nb_past, mask, step)[1]
+        for argnum in range(3):
+            gi = jax.grad(lambda *a: jnp.sum(esn_predict(pe64, *a, jnp.zeros((3, 16))).center),
+                          argnums=argnum)(goal, pts, step)
+            assert np.all(np.isfinite(gi)) and float(jnp.abs(gi).sum()) > 0
+    # PPN w.r.t. the robot's step, float32, no NaN
+    gp = jax.grad(lambda r: jnp.sum(ppn_predict(pp, jnp.asarray(w.neighbors_past[:, 0]), r,
+                                                jnp.zeros((3, 16)))[0].center))(
+        jnp.asarray(w.next_disp))
+    assert np.all(np.isfinite(gp)) and float(jnp.abs(gp).sum()) > 0
+
+
+def test_predict_neighbors_matches_per_neighbour_loop():
+    w = fixture_windows().take(np.arange(4))
+    pp = load_pretrained("ppn", "univ")
+    zons, pts = predict_neighbors(pp, jnp.asarray(w.neighbors_past),
+                                  jnp.asarray(w.neighbors_mask), jnp.asarray(w.next_disp))
+    for b in range(4):
+        ref = np.zeros((8, 2))
+        for k in np.flatnonzero(w.neighbors_mask[b]):
+            cur = w.neighbors_past[b, k, -1]
+            zk, _ = ppn_predict(pp, jnp.asarray(w.neighbors_past[b, k] - cur),
+                                jnp.asarray(w.next_disp[b]), jnp.zeros(16))
+            c = np.asarray(zk.center) + cur
+            np.testing.assert_allclose(zons.center[b, k], c, rtol=1e-5, atol=1e-5)
+            ref += np.concatenate([cur[None], c])
+        np.testing.assert_allclose(pts[b], ref, rtol=1e-5, atol=1e-4)
+
+
+def test_sample_latent():
+    z = sample_latent(jax.random.PRNGKey(0), (20000,), scale=1.3)
+    assert z.shape == (20000, LATENT_DIM)
+    np.testing.assert_allclose(np.std(np.asarray(z)), 1.3, rtol=0.02)
+    assert float(jnp.abs(sample_latent(jax.random.PRNGKey(0), (3,), scale=0.0)).max()) == 0
+
+
+@pytest.mark.parametrize("net", ["ppn", "esn"])
+@pytest.mark.parametrize("holdout", HOLDOUTS)
+def test_shipped_weights_load_without_data(net, holdout, monkeypatch):
+    monkeypatch.delenv("ZONOJAX_DATA", raising=False)
+    params = load_pretrained(net, holdout)
+    ref = (init_ppn if net == "ppn" else init_esn)(jax.random.PRNGKey(0))
+    assert jax.tree_util.tree_structure(params) == jax.tree_util.tree_structure(ref)
+    leaves = jax.tree_util.tree_leaves(params)
+    assert all(np.all(np.isfinite(a)) for a in leaves)
+    card = load_card(net, holdout)
+    assert card["net"] == net and card["holdout"] == holdout and card["seed"] == 0
+    assert set(card["data_files"]) == {"train", "val", "test"}
+    assert all(len(h) == 64 for part in card["data_files"].values() for h in part.values())
+    tm = card["test_metrics"]
+    for key in ("ade", "fde", "containment", "n_samples", "best_of_20", "baselines"):
+        assert key in tm
+    assert card["train_seconds"] > 0
+
+
+def test_shipped_univ_reproduces_recorded_metrics():
+    """The cards' metrics on the fixed 64-window UNIV test subset are reproduced."""
+    w = fixture_windows()
+    card = load_card("esn", "univ")
+    assert len(w) == card["check_subset"]["n_samples"] == 64
+    assert len(check_subset(card["test_metrics"]["windows_with_neighbors"])) == 64
+    pp, pe = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
+    m, _ = evaluate_esn(pe, esn_arrays(w, pp), n_samples=1)
+    for key in ("ade", "fde", "containment"):
+        np.testing.assert_allclose(m[key], card["check_subset"][key], rtol=2e-3, atol=2e-4)
+    pcard = load_card("ppn", "univ")
+    m, _ = evaluate_ppn(pp, ppn_arrays(w), n_samples=1)
+    assert m["n_samples"] == pcard["check_subset"]["n_samples"] == int(w.neighbors_mask.sum())
+    for key in ("ade", "fde", "containment"):
+        np.testing.assert_allclose(m[key], pcard["check_subset"][key], rtol=2e-3, atol=2e-4)
+    # and the headline: ESN on UNIV meets the paper's numbers, beating the baselines
+    tm = card["test_metrics"]
+    assert tm["ade"] <= 0.229 and tm["fde"] <= 0.52
+    for b in tm["baselines"].values():
+        assert tm["ade"] < b["ade"] and tm["fde"] < b["fde"]

@@ -43,8 +43,13 @@ def _zero_last(params, module, layer):
     return p
 
 
+_ppn = jax.jit(ppn_predict)
+_esn = jax.jit(esn_predict)
+
+
 def test_shapes_and_pytree():
-    pp, pe = init_ppn(jax.random.PRNGKey(0)), init_esn(jax.random.PRNGKey(1))
+    pp = jax.eval_shape(init_ppn, jax.random.PRNGKey(0))
+    pe = jax.eval_shape(init_esn, jax.random.PRNGKey(1))
     assert set(pp["params"]) == {"E_ped", "E_end", "E_nxt", "E_latent", "D_latent", "P_future"}
     assert set(pe["params"]) == {"E_goal", "E_future", "E_nxt", "E_traj", "E_latent",
                                  "D_latent"}
@@ -53,30 +58,30 @@ def test_shapes_and_pytree():
     assert pp["params"]["E_latent"]["dense_0"]["kernel"].shape == (48, 8)
     assert pe["params"]["D_latent"]["dense_0"]["kernel"].shape == (36, 128)
     assert pe["params"]["D_latent"]["dense_3"]["kernel"].shape == (128, 70)
-    zon, end = ppn_predict(pp, jnp.zeros((3, 5, 8, 2)), jnp.zeros((3, 5, 2)),
-                           jnp.zeros((3, 5, LATENT_DIM)))
+    zon, end = jax.eval_shape(ppn_predict, pp, jnp.zeros((3, 5, 8, 2)), jnp.zeros((3, 5, 2)),
+                              jnp.zeros((3, 5, LATENT_DIM)))
     assert zon.center.shape == (3, 5, 7, 2) and zon.generators.shape == (3, 5, 7, 2, 4)
     assert end.shape == (3, 5, 2)
-    ze = esn_predict(pe, jnp.zeros((4, 2)), jnp.zeros((4, 8, 2)), jnp.zeros((4, 2)),
-                     jnp.zeros((4, LATENT_DIM)))
+    ze = jax.eval_shape(esn_predict, pe, jnp.zeros((4, 2)), jnp.zeros((4, 8, 2)),
+                        jnp.zeros((4, 2)), jnp.zeros((4, LATENT_DIM)))
     assert ze.center.shape == (4, 7, 2) and ze.generators.shape == (4, 7, 2, 4)
 
 
 def test_output_is_residual_around_constant_velocity():
     """With the last layers zeroed, centres are the constant-velocity midpoints."""
     rng = np.random.default_rng(0)
-    pp = _zero_last(init_ppn(jax.random.PRNGKey(0)), "P_future", "dense_3")
+    pp = _zero_last(load_pretrained("ppn", "univ"), "P_future", "dense_3")
     pp = _zero_last(pp, "D_latent", "dense_3")
     past = jnp.asarray(rng.normal(size=(6, 8, 2)), jnp.float32)
     v = np.asarray(past[:, -1] - past[:, -2])
-    zon, end = ppn_predict(pp, past, jnp.ones((6, 2)), jnp.zeros((6, LATENT_DIM)))
+    zon, end = _ppn(pp, past, jnp.ones((6, 2)), jnp.zeros((6, LATENT_DIM)))
     ref = (np.arange(7)[None, :, None] + 1.5) * v[:, None]
     np.testing.assert_allclose(zon.center, ref, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(end, 8 * v, rtol=1e-5, atol=1e-6)
     assert float(jnp.abs(zon.generators).max()) == 0.0
-    pe = _zero_last(init_esn(jax.random.PRNGKey(1)), "D_latent", "dense_3")
+    pe = _zero_last(load_pretrained("esn", "univ"), "D_latent", "dense_3")
     nxt = jnp.asarray(rng.normal(size=(6, 2)), jnp.float32)
-    ze = esn_predict(pe, jnp.ones((6, 2)), jnp.ones((6, 8, 2)), nxt, jnp.zeros((6, 16)))
+    ze = _esn(pe, jnp.ones((6, 2)), jnp.ones((6, 8, 2)), nxt, jnp.zeros((6, 16)))
     np.testing.assert_allclose(ze.center, (np.arange(7)[None, :, None] + 1.5)
                                * np.asarray(nxt)[:, None], rtol=1e-5, atol=1e-6)
 
@@ -105,7 +110,7 @@ def test_gradients_through_mpc_inputs():
     non-zero, and matching central finite differences (float64)."""
     w = fixture_windows().take(np.arange(3))
     pp, pe = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
-    with jax.experimental.enable_x64():
+    with jax.enable_x64(True):
         pp64 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), pp)
         pe64 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), pe)
         nb_past = jnp.asarray(w.neighbors_past, jnp.float64)
@@ -118,24 +123,22 @@ def test_gradients_through_mpc_inputs():
             return jnp.sum(ze.center ** 2) + jnp.sum(ze.generators) + jnp.sum(zons.center)
 
         step = jnp.asarray(w.next_disp, jnp.float64)
-        g = jax.grad(out)(step)
+        g = jax.jit(jax.grad(out))(step)
         assert np.all(np.isfinite(g)) and float(jnp.abs(g).min()) > 0
         eps = 1e-6
-        fd = np.zeros_like(np.asarray(g))
-        for i in range(3):
-            for j in range(2):
-                e = jnp.zeros_like(step).at[i, j].set(eps)
-                fd[i, j] = (out(step + e) - out(step - e)) / (2 * eps)
-        np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6)
+        basis = jnp.eye(6, dtype=jnp.float64).reshape(6, 3, 2) * eps
+        fd = jax.jit(jax.vmap(lambda e: (out(step + e) - out(step - e)) / (2 * eps)))(basis)
+        np.testing.assert_allclose(g, np.asarray(fd).reshape(3, 2), rtol=1e-4, atol=1e-6)
         # every ESN input the MPC may move gets a non-zero gradient
         pts = predict_neighbors(pp64, nb_past, mask, step)[1]
-        for argnum in range(3):
-            gi = jax.grad(lambda *a: jnp.sum(esn_predict(pe64, *a, jnp.zeros((3, 16))).center),
-                          argnums=argnum)(goal, pts, step)
+        grads = jax.jit(jax.grad(
+            lambda *a: jnp.sum(esn_predict(pe64, *a, jnp.zeros((3, 16))).center),
+            argnums=(0, 1, 2)))(goal, pts, step)
+        for gi in grads:
             assert np.all(np.isfinite(gi)) and float(jnp.abs(gi).sum()) > 0
     # PPN w.r.t. the robot's step, float32, no NaN
-    gp = jax.grad(lambda r: jnp.sum(ppn_predict(pp, jnp.asarray(w.neighbors_past[:, 0]), r,
-                                                jnp.zeros((3, 16)))[0].center))(
+    gp = jax.jit(jax.grad(lambda r: jnp.sum(ppn_predict(
+        pp, jnp.asarray(w.neighbors_past[:, 0]), r, jnp.zeros((3, 16)))[0].center)))(
         jnp.asarray(w.next_disp))
     assert np.all(np.isfinite(gp)) and float(jnp.abs(gp).sum()) > 0
 
@@ -143,14 +146,15 @@ def test_gradients_through_mpc_inputs():
 def test_predict_neighbors_matches_per_neighbour_loop():
     w = fixture_windows().take(np.arange(4))
     pp = load_pretrained("ppn", "univ")
-    zons, pts = predict_neighbors(pp, jnp.asarray(w.neighbors_past),
-                                  jnp.asarray(w.neighbors_mask), jnp.asarray(w.next_disp))
+    zons, pts = jax.jit(predict_neighbors)(pp, jnp.asarray(w.neighbors_past),
+                                           jnp.asarray(w.neighbors_mask),
+                                           jnp.asarray(w.next_disp))
     for b in range(4):
         ref = np.zeros((8, 2))
         for k in np.flatnonzero(w.neighbors_mask[b]):
             cur = w.neighbors_past[b, k, -1]
-            zk, _ = ppn_predict(pp, jnp.asarray(w.neighbors_past[b, k] - cur),
-                                jnp.asarray(w.next_disp[b]), jnp.zeros(16))
+            zk, _ = _ppn(pp, jnp.asarray(w.neighbors_past[b, k] - cur),
+                         jnp.asarray(w.next_disp[b]), jnp.zeros(16))
             c = np.asarray(zk.center) + cur
             np.testing.assert_allclose(zons.center[b, k], c, rtol=1e-5, atol=1e-5)
             ref += np.concatenate([cur[None], c])

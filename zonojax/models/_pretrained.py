@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 from flax import serialization
 
 from zonojax.models._networks import init_esn, init_ppn
@@ -29,7 +30,8 @@ def weights_path(name: str, holdout: str, root: str | Path | None = None) -> Pat
 
 
 def _template(name: str):
-    return (init_ppn if name == "ppn" else init_esn)(jax.random.PRNGKey(0))
+    # shapes only: no parameters are computed (eager Flax init is slow on a cold start)
+    return jax.eval_shape(init_ppn if name == "ppn" else init_esn, jax.random.PRNGKey(0))
 
 
 def load_pretrained(name: str, holdout: str = "univ", root: str | Path | None = None):
@@ -39,7 +41,8 @@ def load_pretrained(name: str, holdout: str = "univ", root: str | Path | None = 
     if not path.is_file():
         raise FileNotFoundError(
             f"no weights at {path}; train them with `zonojax train {name} --holdout {holdout}`")
-    return serialization.from_bytes(_template(name), path.read_bytes())
+    params = serialization.from_bytes(_template(name), path.read_bytes())
+    return jax.tree_util.tree_map(jnp.asarray, params)
 
 
 def load_card(name: str, holdout: str = "univ", root: str | Path | None = None) -> dict:

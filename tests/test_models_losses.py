@@ -95,15 +95,24 @@ def test_total_loss_weights_and_mask():
     z = _boxes(mid + 0.2, 0.3, 0.2)
     mu, logvar = jnp.ones((2, 16)) * 0.1, jnp.zeros((2, 16))
     w = L.LossWeights(kl=0.5, ade=2.0, fde=0.0, prev=1.0, nxt=1.0, g=0.1, contain=3.0)
-    loss, terms = L.total_loss(z, t, mu, logvar, w, end_hat=t[:, -1] + 1.0)
-    ref = (0.5 * np.mean(L.l_kl(mu, logvar)) + 2.0 * np.mean(L.l_ade(z, mid))
-           + np.mean(L.l_prev(z)) + np.mean(L.l_nxt(z)) + 0.1 * np.mean(L.l_g(z))
-           + 3.0 * np.mean(L.l_contain(z, mid)) + 1.0 * np.sqrt(2.0))
+    total = jax.jit(L.total_loss, static_argnums=(4,))
+    loss, terms = total(z, t, mu, logvar, w, end_hat=t[:, -1] + 1.0)
+    # reference from the terms' closed forms: box half-widths (0.3, 0.2) around centres
+    # shifted (0.2, 0.2) from the midpoints; steps 1 m (sample 0) and 0.5 m (sample 1)
+    kl = 16 * 0.5 * 0.01  # per sample: sum of mu^2 / 2
+    ade = np.hypot(0.2, 0.2)
+    # c_{-1} = origin: the first chain midpoint is c_0 / 2, (0.85, 0.1) back from c_0 = (1.7,
+    # 0.2) in sample 0 and (0.475, 0.1) back from (0.95, 0.2) in sample 1
+    prev = np.array([(0.85 - 0.3) + 6 * (0.5 - 0.3), (0.475 - 0.3) + 0.0])
+    nxt = np.array([6 * (0.5 - 0.3), 0.0])
+    g = (0.3 - 0.1) + (0.2 - 0.005) + 2 * 0.005
+    ref = (0.5 * kl + 2.0 * ade + prev.mean() + nxt.mean() + 0.1 * g + 3.0 * 0.0
+           + 1.0 * np.sqrt(2.0))
     np.testing.assert_allclose(loss, ref, rtol=1e-5)
     assert set(terms) == {"kl", "ade", "fde", "prev", "nxt", "g", "contain", "end"}
     # a mask picks samples
-    _, t0 = L.total_loss(z, t, mu, logvar, w, mask=jnp.array([1.0, 0.0]))
-    np.testing.assert_allclose(t0["ade"], L.l_ade(z, mid)[0], rtol=1e-6)
+    _, t0 = total(z, t, mu, logvar, w, mask=jnp.array([1.0, 0.0]))
+    np.testing.assert_allclose(t0["prev"], prev[0], rtol=1e-5)
 
 
 def test_gradients_finite_at_degenerate_points():
@@ -117,11 +126,12 @@ def test_gradients_finite_at_degenerate_points():
                                L.LossWeights(contain=1.0))
         return loss
 
+    grad = jax.jit(jax.grad(f, argnums=(0, 1)))
     for gens in (jnp.zeros((7, 2, 4)), _boxes(mid, 0.3, 0.2).generators):
-        gc, gg = jax.grad(f, argnums=(0, 1))(mid, gens)
+        gc, gg = grad(mid, gens)
         assert np.all(np.isfinite(gc)) and np.all(np.isfinite(gg))
     # off the minimum, the centre gradient is non-zero
-    gc = jax.grad(f)(mid + 0.3, _boxes(mid, 0.3, 0.2).generators)
+    gc, _ = grad(mid + 0.3, _boxes(mid, 0.3, 0.2).generators)
     assert float(jnp.abs(gc).sum()) > 0
 
 
@@ -132,14 +142,15 @@ def test_losses_vmap_and_jit_match():
     t = jnp.asarray(rng.normal(size=(4, 8, 2)), jnp.float32)
     z = Zonotope(c, g)
     mid = L.midpoints(t)
-    for fn in (L.l_ade, L.l_fde, L.l_contain):
-        batched = fn(z, mid)
-        mapped = jax.vmap(lambda cc, gg, mm: fn(Zonotope(cc, gg), mm))(c, g, mid)
+    def both(fn, *extra):
+        batched = jax.jit(lambda cc, gg, *e: fn(Zonotope(cc, gg), *e))(c, g, *extra)
+        mapped = jax.jit(jax.vmap(lambda cc, gg, *e: fn(Zonotope(cc, gg), *e)))(c, g, *extra)
         np.testing.assert_allclose(batched, mapped, rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(jax.jit(fn)(z, mid), batched, rtol=1e-5, atol=1e-6)
+
+    for fn in (L.l_ade, L.l_fde, L.l_contain):
+        both(fn, mid)
     for fn in (L.l_prev, L.l_nxt, L.l_g):
-        np.testing.assert_allclose(fn(z), jax.vmap(lambda cc, gg: fn(Zonotope(cc, gg)))(c, g),
-                                   rtol=1e-5, atol=1e-6)
+        both(fn)
 
 
 @pytest.mark.parametrize("n_gen", [4])
@@ -151,8 +162,8 @@ def test_contain_matches_brute_force(n_gen):
     c = rng.normal(size=(200, 2))
     g = rng.normal(size=(200, 2, n_gen)) * 0.5
     p = rng.normal(size=(200, 2)) * 1.5
-    val = np.asarray(L.l_contain(Zonotope(jnp.asarray(c)[:, None], jnp.asarray(g)[:, None]),
-                                 jnp.asarray(p)[:, None]))
+    val = np.asarray(jax.jit(L.l_contain)(
+        Zonotope(jnp.asarray(c)[:, None], jnp.asarray(g)[:, None]), jnp.asarray(p)[:, None]))
     ang = np.linspace(0, 2 * np.pi, 3600, endpoint=False)
     d = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
     # outside iff some direction separates: d.(p - c) > sum_j |d.g_j|

@@ -173,7 +173,7 @@ def test_sample_latent():
 def test_shipped_weights_load_without_data(net, holdout, monkeypatch):
     monkeypatch.delenv("ZONOJAX_DATA", raising=False)
     params = load_pretrained(net, holdout)
-    ref = (init_ppn if net == "ppn" else init_esn)(jax.random.PRNGKey(0))
+    ref = jax.eval_shape(init_ppn if net == "ppn" else init_esn, jax.random.PRNGKey(0))
     assert jax.tree_util.tree_structure(params) == jax.tree_util.tree_structure(ref)
     leaves = jax.tree_util.tree_leaves(params)
     assert all(np.all(np.isfinite(a)) for a in leaves)

@@ -109,8 +109,8 @@ def test_short_training_lowers_loss_and_is_deterministic():
         np.testing.assert_array_equal(a, b)
     # the seed is what fixes them: another seed starts elsewhere
     other = jax.jit(init_esn)(jax.random.split(jax.random.PRNGKey(1))[0])
-    assert not np.allclose(jax.tree_util.tree_leaves(other)[0],
-                           jax.tree_util.tree_leaves(init)[0])
+    flat = lambda p: np.concatenate([np.ravel(a) for a in jax.tree_util.tree_leaves(p)])  # noqa
+    assert not np.allclose(flat(other), flat(init))
 
 
 def test_baselines_closed_form():

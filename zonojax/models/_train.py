@@ -6,6 +6,7 @@ order and the CVAE's noise all come from ``jax.random.PRNGKey(seed)``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Callable
 
@@ -152,6 +153,48 @@ def _inputs(net: str, data: dict) -> dict:
     return {k: jnp.asarray(data[k], jnp.float32) for k in keys}
 
 
+_EXECUTABLES: dict = {}  # compiled epochs by (config without seed, sizes)
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled_epoch(config: TrainConfig, n: int, bs: int):
+    """``(epoch, opt)`` for ``config`` (seed excluded) and data sizes, built once: repeated
+    trainings of the same shapes reuse the compilation."""
+    net, cfg = config.net, config
+    n_batches = n // bs
+    sched = optax.cosine_decay_schedule(cfg.lr, cfg.epochs * n_batches, cfg.lr_final_ratio)
+    opt = optax.chain(optax.clip_by_global_norm(cfg.clip), optax.adam(sched))
+
+    def epoch(params, opt_state, key, tr, va):
+        def step(carry, idx):
+            params, opt_state, key = carry
+            key, sub = jax.random.split(key)
+            batch = jax.tree_util.tree_map(lambda a: a[idx], tr)
+            if cfg.rotate:
+                key, k_rot = jax.random.split(key)
+                batch = rotate_batch(batch, jax.random.uniform(k_rot, (bs,), maxval=2 * jnp.pi))
+            lo, hi = cfg.scale_range
+            if (lo, hi) != (1.0, 1.0):
+                key, k_s = jax.random.split(key)
+                f = jax.random.uniform(k_s, (bs,), minval=lo, maxval=hi)
+                batch = {k: v * f.reshape((bs,) + (1,) * (v.ndim - 1)) for k, v in batch.items()}
+            (loss, terms), grads = jax.value_and_grad(
+                lambda p: loss_fn(net, p, batch, sub, cfg.weights, cfg.prior_mean_weight),
+                has_aux=True)(params)
+            updates, opt_state = opt.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state, key), (loss, terms)
+
+        key, k_perm = jax.random.split(key)
+        perm = jax.random.permutation(k_perm, n)[: n_batches * bs].reshape(n_batches, bs)
+        (params, opt_state, key), (loss, terms) = jax.lax.scan(
+            step, (params, opt_state, key), perm)
+        val = _val_metrics(net, params, va)
+        return (params, opt_state, key, jnp.mean(loss),
+                jax.tree_util.tree_map(jnp.mean, terms), val)
+
+    return jax.jit(epoch), opt
+
+
 def train(train_data: dict, val_data: dict, config: TrainConfig,
           log: Callable[[str], None] | None = print, init_params=None) -> TrainResult:
     """Train ``config.net`` on sample dicts (``zonojax.models.ppn_arrays`` /
@@ -160,51 +203,29 @@ def train(train_data: dict, val_data: dict, config: TrainConfig,
     tr, va = _inputs(net, train_data), _inputs(net, val_data)
     n = tr["future"].shape[0]
     bs = min(cfg.batch_size, n)
-    n_batches = n // bs
-    if n_batches < 1:
+    if n // bs < 1:
         raise ValueError("no training samples")
     key = jax.random.PRNGKey(cfg.seed)
     k_init, k_run = jax.random.split(key)
     params = init_params if init_params is not None else (
         init_ppn(k_init) if net == "ppn" else init_esn(k_init))
-    sched = optax.cosine_decay_schedule(cfg.lr, cfg.epochs * n_batches, cfg.lr_final_ratio)
-    opt = optax.chain(optax.clip_by_global_norm(cfg.clip), optax.adam(sched))
+    cfg0 = dataclasses.replace(cfg, seed=0)
+    epoch, opt = _compiled_epoch(cfg0, n, bs)
     opt_state = opt.init(params)
 
-    def step(carry, idx):
-        params, opt_state, key = carry
-        key, sub = jax.random.split(key)
-        batch = jax.tree_util.tree_map(lambda a: a[idx], tr)
-        if cfg.rotate:
-            key, k_rot = jax.random.split(key)
-            batch = rotate_batch(batch, jax.random.uniform(k_rot, (bs,), maxval=2 * jnp.pi))
-        lo, hi = cfg.scale_range
-        if (lo, hi) != (1.0, 1.0):
-            key, k_s = jax.random.split(key)
-            f = jax.random.uniform(k_s, (bs,), minval=lo, maxval=hi)
-            batch = {k: v * f.reshape((bs,) + (1,) * (v.ndim - 1)) for k, v in batch.items()}
-        (loss, terms), grads = jax.value_and_grad(
-            lambda p: loss_fn(net, p, batch, sub, cfg.weights, cfg.prior_mean_weight), has_aux=True)(params)
-        updates, opt_state = opt.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state, key), (loss, terms)
-
-    @jax.jit
-    def epoch(params, opt_state, key):
-        key, k_perm = jax.random.split(key)
-        perm = jax.random.permutation(k_perm, n)[: n_batches * bs].reshape(n_batches, bs)
-        (params, opt_state, key), (loss, terms) = jax.lax.scan(
-            step, (params, opt_state, key), perm)
-        val = _val_metrics(net, params, va)
-        return params, opt_state, key, jnp.mean(loss), jax.tree_util.tree_map(jnp.mean, terms), val
-
     t0 = time.perf_counter()
-    compiled = epoch.lower(params, opt_state, k_run).compile()
+    cache_key = (cfg0, n, bs, va["future"].shape[0], init_params is None)
+    compiled = _EXECUTABLES.get(cache_key)
+    if compiled is None:
+        compiled = epoch.lower(params, opt_state, k_run, tr, va).compile()
+        _EXECUTABLES[cache_key] = compiled
     compile_s = time.perf_counter() - t0
     best, best_score, best_epoch, best_val, history = params, np.inf, -1, {}, []
     t0 = time.perf_counter()
     key = k_run
     for e in range(cfg.epochs):
-        params, opt_state, key, loss, terms, (vade, vfde) = compiled(params, opt_state, key)
+        params, opt_state, key, loss, terms, (vade, vfde) = compiled(
+            params, opt_state, key, tr, va)
         vade, vfde = float(vade), float(vfde)
         rec = {"epoch": e + 1, "loss": float(loss),
                **{k: float(v) for k, v in terms.items()}, "val_ade": vade, "val_fde": vfde}

@@ -71,7 +71,7 @@ def main(argv=None):
           f"median of {args.repeats}")
     print(f"{'batch':>6s} {'net':>14s} {'compile s':>10s} {'call ms':>9s} {'samples/s':>12s}")
     for b in args.batches:
-        f = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
+        f = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)
         cases = {
             "ppn": (ppn, (f(b, 8, 2), f(b, 2))),
             "esn": (esn, (f(b, 2), f(b, 8, 2), f(b, 2))),

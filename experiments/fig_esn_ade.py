@@ -16,18 +16,18 @@ import argparse
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from zonojax.models import (  # noqa: E402
+from zonojax.models import (
     baseline_cv,
     evaluate_holdout,
     load_pretrained,
     predict_neighbors,
 )
-from zonojax.models.losses import midpoints  # noqa: E402
-from zonojax.viz import draw_goal, draw_sensing_radius, draw_zonotopes  # noqa: E402
-from zonojax.zonotope import Zonotope  # noqa: E402
+from zonojax.models.losses import midpoints
+from zonojax.viz import draw_goal, draw_sensing_radius, draw_zonotopes
+from zonojax.zonotope import Zonotope
 
 
 def main(argv=None):

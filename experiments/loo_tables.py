@@ -49,7 +49,7 @@ def main():
             avg["b_fde"].append(m["best_of_20"]["fde"])
             print(_row(cells))
         if len(cards) == len(HOLDOUTS):
-            mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
+            mean = lambda xs: sum(xs) / len(xs)
             cells = ["**mean**", "", f"{mean(avg['ade']):.3f} / {mean(avg['fde']):.3f}",
                      f"{mean(avg['b_ade']):.3f} / {mean(avg['b_fde']):.3f}"]
             for b in base:

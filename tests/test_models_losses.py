@@ -140,8 +140,8 @@ def test_losses_vmap_and_jit_match():
     c = jnp.asarray(rng.normal(size=(4, 7, 2)), jnp.float32)
     g = jnp.asarray(rng.normal(size=(4, 7, 2, 4)) * 0.2, jnp.float32)
     t = jnp.asarray(rng.normal(size=(4, 8, 2)), jnp.float32)
-    z = Zonotope(c, g)
     mid = L.midpoints(t)
+
     def both(fn, *extra):
         batched = jax.jit(lambda cc, gg, *e: fn(Zonotope(cc, gg), *e))(c, g, *extra)
         mapped = jax.jit(jax.vmap(lambda cc, gg, *e: fn(Zonotope(cc, gg), *e)))(c, g, *extra)

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_models_nets import fixture_windows
 
 from zonojax.cli import main
 from zonojax.models import (
@@ -25,8 +26,6 @@ from zonojax.models import (
 from zonojax.models._train import rotate_batch
 from zonojax.models.losses import LossWeights, l_ade, l_contain, midpoints
 from zonojax.zonotope import Zonotope
-
-from test_models_nets import fixture_windows
 
 
 def test_ppn_samples_definition():
@@ -109,7 +108,7 @@ def test_short_training_lowers_loss_and_is_deterministic():
         np.testing.assert_array_equal(a, b)
     # the seed is what fixes them: another seed starts elsewhere
     other = jax.jit(init_esn)(jax.random.split(jax.random.PRNGKey(1))[0])
-    flat = lambda p: np.concatenate([np.ravel(a) for a in jax.tree_util.tree_leaves(p)])  # noqa
+    flat = lambda p: np.concatenate([np.ravel(a) for a in jax.tree_util.tree_leaves(p)])
     assert not np.allclose(flat(other), flat(init))
 
 

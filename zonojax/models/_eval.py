@@ -147,7 +147,7 @@ def evaluate_ppn(params, data: dict, n_samples: int = 20, scale: float = 1.3, se
     fut = np.asarray(data["future"])
     m = zonotope_metrics(Zonotope(c, g), fut, chunk)
     m["end_error"] = float(np.linalg.norm(end - fut[:, -1], axis=-1).mean())
-    m["n_samples"] = int(len(fut))
+    m["n_samples"] = len(fut)
     m["best_of_20"] = _best_of(
         _sample_centers(_ppn_centers_z, params, arrays, n_samples, scale, seed, chunk), fut)
     m["best_of_20"]["scale"] = scale
@@ -164,7 +164,7 @@ def evaluate_esn(params, data: dict, past: np.ndarray | None = None, n_samples: 
     c, g = _chunked(lambda **a: _esn_mean(params, **a), arrays, chunk)
     fut = np.asarray(data["future"])
     m = zonotope_metrics(Zonotope(c, g), fut, chunk)
-    m["n_samples"] = int(len(fut))
+    m["n_samples"] = len(fut)
     m["best_of_20"] = _best_of(
         _sample_centers(_esn_centers_z, params, arrays, n_samples, scale, seed, chunk), fut)
     m["best_of_20"]["scale"] = scale

@@ -47,7 +47,7 @@ scale^2 I)`` (the authors sampled PPN with ``scale = 1.3``).
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import flax.linen as nn
 import jax

@@ -8,7 +8,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -57,7 +57,7 @@ class TrainConfig:
     prior_mean_weight: float = 0.0
     rotate: bool = True
     scale_range: tuple = (1.0, 1.0)
-    weights: LossWeights = LossWeights()
+    weights: LossWeights = LossWeights()  # noqa: RUF009 (frozen, immutable)
 
     def __post_init__(self):
         if self.net not in NETS:
@@ -72,11 +72,11 @@ class TrainConfig:
 def default_config(net: str, seed: int = 0, **overrides) -> TrainConfig:
     """The configuration the shipped weights were trained with."""
     if net == "ppn":
-        base = dict(net="ppn", epochs=20, batch_size=1024, lr=3e-3, prior_mean_weight=1.0,
-                    weights=LossWeights(contain=1.0))
+        base = {"net": "ppn", "epochs": 20, "batch_size": 1024, "lr": 3e-3,
+                "prior_mean_weight": 1.0, "weights": LossWeights(contain=1.0)}
     elif net == "esn":
-        base = dict(net="esn", epochs=100, batch_size=512, lr=3e-3, prior_mean_weight=1.0,
-                    weights=LossWeights(contain=2.0))
+        base = {"net": "esn", "epochs": 100, "batch_size": 512, "lr": 3e-3,
+                "prior_mean_weight": 1.0, "weights": LossWeights(contain=2.0)}
     else:
         raise ValueError(f"net must be one of {NETS}, got {net!r}")
     base.update(seed=seed, **overrides)

@@ -59,7 +59,7 @@ def evaluate_holdout(net: str, holdout: str, data_dir=None, params=None, ppn_par
     metrics["sample_definition"] = (
         "windows with >= 1 neighbour within 4 m" if net == "esn" else
         "(window with >= 1 neighbour, neighbour) pairs; robot = the window's ego")
-    metrics["windows_with_neighbors"] = int(len(w))
+    metrics["windows_with_neighbors"] = len(w)
     metrics["unique_frames_with_neighbors"] = split.stats.unique_frames_with_neighbors
     return metrics, preds, w
 
@@ -110,8 +110,8 @@ def train_holdout(net: str, holdout: str, data_dir=None, seed: int = 0,
         "machine": f"{platform.machine()} {jax.devices()[0].platform} "
                    f"({jax.devices()[0].device_kind})",
         "jax_version": jax.__version__,
-        "n_train": int(len(tr["future"])),
-        "n_val": int(len(va["future"])),
+        "n_train": len(tr["future"]),
+        "n_val": len(va["future"]),
         "data_files": {p: s.file_hashes for p, s in splits.items()},
         "test_metrics": metrics,
         "check_subset": _subset_metrics(net, res.params, ppn_params, w_test),

@@ -27,12 +27,21 @@ from zonojax.models import (
 )
 
 HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
-FIXTURE = Path(__file__).parent / "data" / "univ_test_subset.npz"
+_FIXTURE_CACHE = {}
 
 
 def fixture_windows() -> Windows:
-    d = np.load(FIXTURE)
-    return Windows(**{k: d[k] for k in Windows._fields})
+    """The 64 fixed UNIV test windows whose metrics the weight cards record, read from
+    $ZONOJAX_DATA (the data is never committed; CI sets the variable)."""
+    if "w" not in _FIXTURE_CACHE:
+        from zonojax.data import load_split
+
+        w = load_split(None, "univ", "test").windows.with_neighbors()
+        sub = w.take(check_subset(len(w)))
+        k = int(sub.neighbors_mask.sum(1).max())
+        _FIXTURE_CACHE["w"] = Windows(*(a[:, :k] if name.startswith("neighbors") else a
+                                        for name, a in zip(Windows._fields, sub)))
+    return _FIXTURE_CACHE["w"]
 
 
 def _zero_last(params, module, layer):

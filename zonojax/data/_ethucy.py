@@ -94,7 +94,7 @@ class Windows(NamedTuple):
     frame: np.ndarray
     ped_id: np.ndarray
 
-    def __len__(self) -> int:
+    def __len__(self) -> int:  # the batch size; build new ones with Windows(*arrays)
         return self.past.shape[0]
 
     def take(self, idx) -> Windows:

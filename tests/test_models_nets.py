@@ -1,6 +1,5 @@
 """PPN/ESN networks: shapes, output parameterisation, jit/vmap/grad, shipped weights."""
 
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp

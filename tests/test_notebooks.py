@@ -1,6 +1,5 @@
 """Every notebook runs top to bottom (small settings: ZONOJAX_SMALL=1)."""
 
-import os
 from pathlib import Path
 
 import pytest

@@ -4,11 +4,11 @@ import jax.numpy as jnp
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from zonojax import viz  # noqa: E402
-from zonojax import zonotope as zt  # noqa: E402
+from zonojax import viz
+from zonojax import zonotope as zt
 
 
 def test_draw_functions_add_the_right_artists():

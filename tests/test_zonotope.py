@@ -153,7 +153,7 @@ def test_reduce_order_encloses():
     for _ in range(40):
         m = 7
         c, g = RNG.normal(size=2), RNG.normal(size=(2, m))
-        corners, hull = _corner_hull(c, g)
+        corners, _ = _corner_hull(c, g)
         out, area0 = reduced(c, g, corners)  # all 2^m corners: the hull's vertices among them
         for k, (n, worst, area_r) in zip((2, 3, 4), out):
             assert n == k

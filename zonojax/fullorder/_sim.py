@@ -1,0 +1,337 @@
+"""Batched closed-loop simulation of Digit tracking a ROM (LIP) plan: C MuJoCo or MJX.
+
+Both backends run the same jitted, ``vmap``-ed JAX *tick* (plan -> command -> controller ->
+fall detection and logging); only the physics step differs (``mujoco.mj_step`` per world, or
+``mjx.step`` inside ``lax.scan``).
+
+Timing convention: the controller starts half-way through a left-stance step, so foot contacts
+happen at ``t = T/2 + (j - 1) T`` for ``j = 1, 2, ...``; plan state ``j`` (``zonojax.lip``
+state at foot contact ``j``) is compared with the robot at contact ``j``; plan state 0 is the
+robot at ``t = 0``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from zonojax.fullorder._controller import (
+    Command,
+    ControllerConfig,
+    CtrlState,
+    control,
+    init_ctrl_state,
+    make_setup,
+    measure,
+    standing_qpos,
+)
+from zonojax.fullorder._model import ModelConfig, load_model
+from zonojax.lip import LIPParams, rollout
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialConfig:
+    """Randomisation and tracking-feedback settings of :func:`run_trials`."""
+
+    pos_noise: float = 0.01  # m, initial pelvis horizontal offset (uniform +-)
+    yaw_noise: float = math.radians(2.0)  # rad, initial yaw (uniform +-)
+    vel_noise: float = 0.05  # m/s, initial pelvis velocity (uniform +-)
+    push_force: float = 40.0  # N, horizontal push on the torso, random direction
+    push_duration: float = 0.1  # s
+    push_window: tuple = (1.0, 4.0)  # s, push start drawn uniformly in this window
+    k_pos: float = 0.5  # 1/s, along-track position error -> velocity command
+    k_cross: float = 0.3  # rad/m, cross-track position error -> heading command
+    fall_height: float = 0.6  # m, pelvis below this = fall
+    fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
+    log_every: int = 10  # ticks between trace samples
+
+
+class Sim(NamedTuple):
+    """Everything a rollout needs (C model, MJX model lazily, controller setup, nominal pose)."""
+
+    model: mujoco.MjModel
+    setup: object
+    cfg: ControllerConfig
+    qpos_stand: np.ndarray
+
+
+def make_sim(path=None, model_config: ModelConfig = ModelConfig(), cfg: ControllerConfig = ControllerConfig()) -> Sim:
+    """Load and adapt the model, build the controller setup and the standing pose."""
+    m = load_model(path, model_config)
+    setup = make_setup(m)
+    return Sim(m, setup, cfg, standing_qpos(m, setup, cfg))
+
+
+class TickCarry(NamedTuple):
+    cs: CtrlState
+    t: jax.Array  # s
+    fell: jax.Array  # bool
+    fall_time: jax.Array
+    log: jax.Array  # (N + 1, 4) robot (x, y, v, yaw) at contacts
+    logged: jax.Array  # (N + 1,) bool
+
+
+def _yaw(R):
+    return jnp.arctan2(R[1, 0], R[0, 0])
+
+
+def _tick(sim: Sim, tc: TrialConfig, carry: TickCarry, qpos, qvel, plan, push, dt):
+    """One control tick for one world: ``(carry', ctrl (nu,), xfrc (6,), trace (6,))``.
+
+    ``plan (N + 1, 4)`` LIP states; ``push (4,)``: start time, duration, force x, force y.
+    """
+    setup, cfg = sim.setup, sim.cfg
+    n = plan.shape[0] - 1
+    p, R, com, vcom, *_ = measure(setup, qpos, qvel)
+    yaw = _yaw(R)
+    cs = carry.cs
+    k = jnp.clip(cs.k, 0, n - 1)
+    nxt = plan[k + 1]
+    # reference position along the current step (linear between contacts)
+    s = jnp.clip(cs.t / cfg.step_time, 0.0, 1.0)
+    ref = plan[k, :2] + (nxt[:2] - plan[k, :2]) * s
+    th = nxt[3]
+    err = ref - com[:2]
+    along = jnp.cos(th) * err[0] + jnp.sin(th) * err[1]
+    cross = -jnp.sin(th) * err[0] + jnp.cos(th) * err[1]
+    v_cmd = nxt[2] + jnp.clip(tc.k_pos * along, -0.2, 0.2)
+    yaw_cmd = th + jnp.clip(tc.k_cross * cross, -0.1, 0.1)
+    ctrl, cs_new = control(setup, cfg, cs, qpos, qvel, Command(v=v_cmd, yaw=yaw_cmd), dt)
+    # log the robot at contacts (cs.k increments at a contact)
+    switched = cs_new.k > cs.k
+    j = jnp.clip(cs_new.k, 0, n)
+    v_sag = jnp.cos(yaw) * vcom[0] + jnp.sin(yaw) * vcom[1]
+    row = jnp.stack([com[0], com[1], v_sag, yaw])
+    log = jnp.where(switched & ~carry.logged[j], carry.log.at[j].set(row), carry.log)
+    logged = carry.logged.at[j].set(carry.logged[j] | switched)
+    tilt = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
+    fell_now = (p[2] < tc.fall_height) | (tilt > tc.fall_tilt) | ~jnp.all(jnp.isfinite(qpos))
+    fell = carry.fell | fell_now
+    fall_time = jnp.where(fell_now & ~carry.fell, carry.t, carry.fall_time)
+    on = (carry.t >= push[0]) & (carry.t < push[0] + push[1])
+    xfrc = jnp.zeros(6, qpos.dtype).at[0].set(jnp.where(on, push[2], 0.0)).at[1].set(jnp.where(on, push[3], 0.0))
+    trace = jnp.stack([carry.t, com[0], com[1], v_sag, yaw, p[2]])
+    new = TickCarry(cs_new, carry.t + dt, fell, fall_time, log, logged)
+    return new, ctrl, xfrc, trace
+
+
+def _init_carry(sim: Sim, qpos, plan):
+    cs = init_ctrl_state(sim.setup, qpos, walking=True, step_time=sim.cfg.step_time)
+    p, R, com, vcom, *_ = measure(sim.setup, qpos, jnp.zeros(sim.model.nv, qpos.dtype))
+    n1 = plan.shape[0]
+    log = jnp.zeros((n1, 4), qpos.dtype).at[0].set(jnp.stack([com[0], com[1], 0.0, _yaw(R)]))
+    logged = jnp.zeros(n1, bool).at[0].set(True)
+    return TickCarry(cs, jnp.zeros((), qpos.dtype), jnp.zeros((), bool), jnp.full((), jnp.inf, qpos.dtype), log, logged)
+
+
+def default_plans(
+    key: jax.Array, trials: int, steps: int, v: float = 0.5, max_turn: float = math.radians(15.0),
+    params: LIPParams = LIPParams(),
+) -> jax.Array:
+    """Random ROM plans through ``zonojax.lip.rollout``: ``(trials, steps + 1, 4)``.
+
+    Velocity ramps 0 -> ``v`` over the first 4 steps then holds (``u_f`` from the LIP's
+    velocity update solved for the wanted next velocity); after 4 straight steps the heading
+    changes by a random per-step turn in ``[-max_turn, max_turn]`` held for 3-6 steps, then
+    straight segments alternate with turns.  Inputs respect ``LIPParams`` bounds.
+    """
+    wt = params.omega * params.step_time
+    c, sh = math.cosh(wt), math.sinh(wt)
+    ramp = jnp.minimum(jnp.arange(1, steps + 1) / 4.0, 1.0) * v
+    v_prev = jnp.concatenate([jnp.zeros(1), ramp[:-1]])
+    u_f = (c * v_prev - ramp) / (params.omega * sh)
+    k1, k2 = jax.random.split(key)
+    seg = steps // 4 + 1
+    turns = jax.random.uniform(k1, (trials, seg), minval=-max_turn, maxval=max_turn)
+    on = jax.random.bernoulli(k2, 0.6, (trials, seg))
+    idx = jnp.arange(steps) // 4
+    u_dth = jnp.where(on[:, idx], turns[:, idx], 0.0) * (jnp.arange(steps) >= 4)
+    us = jnp.stack([jnp.broadcast_to(u_f, (trials, steps)), u_dth], -1)
+    us = jnp.clip(us, params.u_lower, params.u_upper)
+    x0 = jnp.zeros(4)
+    return jax.vmap(lambda u: rollout(params, x0, u))(us)
+
+
+def _randomise(sim: Sim, tc: TrialConfig, key, trials, horizon_s):
+    ks = jax.random.split(key, 6)
+    q = np.repeat(sim.qpos_stand[None], trials, 0).astype(np.float64)
+    dxy = np.asarray(jax.random.uniform(ks[0], (trials, 2), minval=-tc.pos_noise, maxval=tc.pos_noise))
+    yaw = np.asarray(jax.random.uniform(ks[1], (trials,), minval=-tc.yaw_noise, maxval=tc.yaw_noise))
+    q[:, :2] += dxy
+    # rotate the whole robot about z by yaw: base quaternion (w, 0, 0, sin) composition
+    qz = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], -1)
+    q[:, 3:7] = qz  # standing pose has identity base orientation
+    vel = np.zeros((trials, sim.model.nv))
+    vel[:, :2] = np.asarray(jax.random.uniform(ks[2], (trials, 2), minval=-tc.vel_noise, maxval=tc.vel_noise))
+    t0 = np.asarray(jax.random.uniform(ks[3], (trials,), minval=tc.push_window[0], maxval=min(tc.push_window[1], horizon_s)))
+    ang = np.asarray(jax.random.uniform(ks[4], (trials,), minval=0, maxval=2 * np.pi))
+    push = np.stack([t0, np.full(trials, tc.push_duration), tc.push_force * np.cos(ang), tc.push_force * np.sin(ang)], -1)
+    return q, vel, push
+
+
+class TrialResult(NamedTuple):
+    """Per-trial outputs (numpy): ``plans (B, N+1, 4)``, ``actual (B, N+1, 4)`` robot
+    (x, y, v, yaw) at contacts, ``fell (B,)``, ``fall_time (B,)``, ``trace (B, S, 6)``
+    (t, com x, com y, sagittal v, yaw, pelvis z), ``timing`` dict."""
+
+    plans: np.ndarray
+    actual: np.ndarray
+    fell: np.ndarray
+    fall_time: np.ndarray
+    trace: np.ndarray
+    timing: dict
+
+
+def _horizon_ticks(sim, steps):
+    dt = sim.model.opt.timestep
+    return int(round((steps - 0.5) * sim.cfg.step_time / dt)) + 2
+
+
+def run_trials(
+    sim: Sim, plans, key=None, tc: TrialConfig = TrialConfig(), backend: str = "c", progress: bool = True,
+    randomise: bool = True,
+) -> TrialResult:
+    """Simulate ``plans (B, N+1, 4)`` closed loop; ``backend`` ``"c"`` (C MuJoCo physics,
+    batched JAX controller) or ``"mjx"`` (everything in one jitted scan)."""
+    plans = jnp.asarray(plans, jnp.float32)
+    if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
+        raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")
+    if backend not in ("c", "mjx"):
+        raise ValueError(f"backend must be 'c' or 'mjx', got {backend!r}")
+    key = jax.random.PRNGKey(0) if key is None else key
+    B, n1 = plans.shape[0], plans.shape[1]
+    m = sim.model
+    dt = m.opt.timestep
+    ticks = _horizon_ticks(sim, n1 - 1)
+    if randomise:
+        q0, v0, push = _randomise(sim, tc, key, B, ticks * dt)
+    else:
+        q0 = np.repeat(sim.qpos_stand[None], B, 0)
+        v0 = np.zeros((B, m.nv))
+        push = np.zeros((B, 4))
+        push[:, 0] = 1e9
+    # plans start at the robot's initial CoM and heading
+    carry0 = jax.vmap(lambda q, pl: _init_carry(sim, q, pl))(jnp.asarray(q0, jnp.float32), plans)
+    start = carry0.log[:, 0]
+    c, s = jnp.cos(start[:, 3]), jnp.sin(start[:, 3])
+    px = plans[..., 0] * c[:, None] - plans[..., 1] * s[:, None] + start[:, 0:1]
+    py = plans[..., 0] * s[:, None] + plans[..., 1] * c[:, None] + start[:, 1:2]
+    plans = plans.at[..., 0].set(px).at[..., 1].set(py).at[..., 3].add(start[:, 3:4])
+    push = jnp.asarray(push, jnp.float32)
+    tick_b = jax.vmap(lambda cr, qp, qv, pl, pu: _tick(sim, tc, cr, qp, qv, pl, pu, dt))
+    if backend == "c":
+        return _run_c(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
+    return _run_mjx(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
+
+
+def _finish(plans, carry, traces, timing):
+    actual = np.asarray(carry.log)
+    logged = np.asarray(carry.logged)
+    actual = np.where(logged[..., None], actual, np.nan)
+    return TrialResult(np.asarray(plans), actual, np.asarray(carry.fell), np.asarray(carry.fall_time), traces, timing)
+
+
+def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
+    m = sim.model
+    datas = [mujoco.MjData(m) for _ in range(q0.shape[0])]
+    for d, q, v in zip(datas, q0, v0):
+        d.qpos[:] = q
+        d.qvel[:] = v
+        mujoco.mj_forward(m, d)
+    tick = jax.jit(tick_b)
+    traces = []
+    t_start = time.perf_counter()
+    qp = np.stack([d.qpos for d in datas]).astype(np.float32)
+    qv = np.stack([d.qvel for d in datas]).astype(np.float32)
+    carry, ctrl, xfrc, tr = tick(carry, qp, qv, plans, push)
+    jax.block_until_ready(ctrl)
+    t_compile = time.perf_counter() - t_start
+    t_run = time.perf_counter()
+    for i in range(ticks):
+        ctrl_np, xfrc_np = np.asarray(ctrl, np.float64), np.asarray(xfrc, np.float64)
+        for b, d in enumerate(datas):
+            d.ctrl[:] = ctrl_np[b]
+            d.xfrc_applied[1] = xfrc_np[b]
+            mujoco.mj_step(m, d)
+        if i % tc.log_every == 0:
+            traces.append(np.asarray(tr))
+        qp = np.stack([d.qpos for d in datas]).astype(np.float32)
+        qv = np.stack([d.qvel for d in datas]).astype(np.float32)
+        carry, ctrl, xfrc, tr = tick(carry, qp, qv, plans, push)
+        if progress and i % 1000 == 0:
+            print(f"  t = {i * m.opt.timestep:5.1f} s  fallen {int(np.sum(np.asarray(carry.fell)))}/{len(datas)}", flush=True)
+    t_run = time.perf_counter() - t_run
+    timing = dict(backend="c", compile_s=t_compile, run_s=t_run, env_steps=ticks * len(datas))
+    return _finish(plans, carry, np.stack(traces, 1), timing)
+
+
+def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
+    from mujoco import mjx
+
+    m = sim.model
+    mx = mjx.put_model(m)
+    B = q0.shape[0]
+    d0 = mjx.make_data(mx)
+    dtype = d0.qpos.dtype
+    data = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v))(jnp.asarray(q0, dtype), jnp.asarray(v0, dtype))
+    data = jax.vmap(lambda d: mjx.forward(mx, d))(data)
+    every = tc.log_every
+    blocks = ticks // every
+
+    def physics(carry_data, _):
+        cr, d = carry_data
+
+        def one(i, cd):
+            cr, d = cd
+            cr, ctrl, xfrc, _ = tick_b(cr, d.qpos, d.qvel, plans, push)
+            d = d.replace(ctrl=ctrl.astype(dtype), xfrc_applied=d.xfrc_applied.at[:, 1].set(xfrc.astype(dtype)))
+            d = jax.vmap(lambda dd: mjx.step(mx, dd))(d)
+            return cr, d
+
+        _, _, _, tr = tick_b(cr, d.qpos, d.qvel, plans, push)
+        cr, d = jax.lax.fori_loop(0, every, one, (cr, d))
+        return (cr, d), tr
+
+    @jax.jit
+    def run(cr, d):
+        (cr, d), trs = jax.lax.scan(physics, (cr, d), None, length=blocks)
+        return cr, d, trs
+
+    t0 = time.perf_counter()
+    compiled = run.lower(carry, data).compile()
+    t_compile = time.perf_counter() - t0
+    if progress:
+        print(f"  compiled in {t_compile:.1f} s; simulating {B} worlds x {blocks * every} steps", flush=True)
+    t0 = time.perf_counter()
+    cr, d, trs = compiled(carry, data)
+    jax.block_until_ready(trs)
+    t_run = time.perf_counter() - t0
+    timing = dict(backend="mjx", compile_s=t_compile, run_s=t_run, env_steps=blocks * every * B)
+    return _finish(plans, cr, np.swapaxes(np.asarray(trs), 0, 1), timing)
+
+
+def tracking_metrics(res: TrialResult) -> dict:
+    """Fall rate and RMSEs over the contacts reached by trials that did not fall."""
+    ok = ~res.fell
+    out = dict(trials=int(res.fell.shape[0]), falls=int(res.fell.sum()), fall_rate=float(res.fell.mean()))
+    if ok.any():
+        a, p = res.actual[ok], res.plans[ok]
+        valid = np.isfinite(a).all(-1)
+        dpos = np.linalg.norm(a[..., :2] - p[..., :2], axis=-1)[valid]
+        dyaw = np.angle(np.exp(1j * (a[..., 3] - p[..., 3])))[valid]
+        dv = (a[..., 2] - p[..., 2])[valid]
+        out.update(
+            position_rmse_m=float(np.sqrt(np.mean(dpos**2))),
+            heading_rmse_deg=float(np.degrees(np.sqrt(np.mean(dyaw**2)))),
+            velocity_rmse_mps=float(np.sqrt(np.mean(dv**2))),
+        )
+    else:
+        out.update(position_rmse_m=float("nan"), heading_rmse_deg=float("nan"), velocity_rmse_mps=float("nan"))
+    return out

@@ -236,7 +236,7 @@ def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd:
     swing_now = 1 - cs.stance
     swing_start = jnp.where(switch, fp[cs.stance], cs.swing_start)
     stance_pos = jnp.where(switch, fp[swing_now], cs.stance_pos)
-    yaw_start = jnp.where(switch, cs.yaw_goal, cs.yaw_start)
+    yaw_start = jnp.where(switch, jnp.arctan2(R[1, 0], R[0, 0]), cs.yaw_start)
     t = jnp.where(switch, t - T, t)
     k = cs.k + switch.astype(jnp.int32)
     stance = new_stance
@@ -293,7 +293,10 @@ def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd:
         is_stance = (stance == side) | ~walking
         target = jnp.where(stance == side, stance_target, other_target)
         # stance: relative to the desired pelvis pose; swing: relative to the measured one
-        Rf_w = jnp.where(is_stance, flat_start, flat_goal) @ leg.foot_nominal
+        # stance foot: keep its measured heading (it may have slipped in yaw), flat
+        Rn = fR[side] @ leg.foot_nominal.T
+        foot_yaw = jnp.arctan2(Rn[1, 0], Rn[0, 0])
+        Rf_w = jnp.where(is_stance, rot_z(foot_yaw), flat_goal) @ leg.foot_nominal
         p_loc = jnp.where(is_stance, R_des.T @ (target - pel_des), R.T @ (target - p))
         R_loc = jnp.where(is_stance, R_des.T @ Rf_w, R.T @ Rf_w)
         q_des = ik(leg, p_loc, R_loc, cs.q_ik[side], iterations=cfg.ik_iterations)

@@ -46,8 +46,8 @@ class TrialConfig:
     push_force: float = 40.0  # N, horizontal push on the torso, random direction
     push_duration: float = 0.1  # s
     push_window: tuple = (1.0, 4.0)  # s, push start drawn uniformly in this window
-    k_pos: float = 0.5  # 1/s, along-track position error -> velocity command
-    k_cross: float = 0.3  # rad/m, cross-track position error -> heading command
+    k_pos: float = 1.0  # 1/s, along-track position error -> velocity command
+    k_cross: float = 0.1  # rad/m, cross-track position error -> heading command
     fall_height: float = 0.6  # m, pelvis below this = fall
     fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
     log_every: int = 10  # ticks between trace samples

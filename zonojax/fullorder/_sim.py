@@ -335,3 +335,32 @@ def tracking_metrics(res: TrialResult) -> dict:
     else:
         out.update(position_rmse_m=float("nan"), heading_rmse_deg=float("nan"), velocity_rmse_mps=float("nan"))
     return out
+
+
+def run_standing(sim: Sim, seconds: float = 10.0, push: tuple = (0.0, 0.0, 0.0, 0.0)) -> dict:
+    """Standing balance in C MuJoCo with the jitted JAX controller (both feet in stance).
+
+    ``push``: (start s, duration s, force x N, force y N) on the torso.  Returns the pelvis
+    height/tilt extremes, the CoM drift and whether it fell."""
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim.qpos_stand
+    mujoco.mj_forward(m, d)
+    cs = init_ctrl_state(sim.setup, jnp.asarray(d.qpos, jnp.float32), walking=False)
+    cmd = Command(jnp.float32(0.0), jnp.float32(0.0))
+    f = jax.jit(lambda c, qp, qv: control(sim.setup, sim.cfg, c, qp, qv, cmd, m.opt.timestep))
+    com0 = d.subtree_com[1].copy()
+    zmin, tilt_max, fell = np.inf, 0.0, False
+    for i in range(int(round(seconds / m.opt.timestep))):
+        u, cs = f(cs, np.asarray(d.qpos, np.float32), np.asarray(d.qvel, np.float32))
+        d.ctrl[:] = np.asarray(u)
+        on = push[0] <= d.time < push[0] + push[1]
+        d.xfrc_applied[1, :2] = push[2:4] if on else 0.0
+        mujoco.mj_step(m, d)
+        zmin = min(zmin, d.qpos[2])
+        tilt_max = max(tilt_max, float(np.arccos(np.clip(d.xmat[1][8], -1, 1))))
+        if d.qpos[2] < 0.6 or not np.all(np.isfinite(d.qpos)):
+            fell = True
+            break
+    return dict(seconds=float(d.time), fell=fell, min_pelvis_height=float(zmin), max_tilt_rad=tilt_max,
+                com_drift_m=float(np.linalg.norm(d.subtree_com[1][:2] - com0[:2])), recompiles=f._cache_size())

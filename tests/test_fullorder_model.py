@@ -113,3 +113,13 @@ def test_c_and_mjx_step_agree():
     assert err < 1e-3, err
     # the robot actually moved (so agreement is not trivial)
     assert np.abs(np.stack(ref)[-1] - np.stack(ref)[0]).max() > 1e-3
+
+
+def test_cli_missing_model_is_a_clear_error(monkeypatch, tmp_path, capsys):
+    from zonojax.cli import main
+
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    assert main(["full-order", "--trials", "1", "--steps", "2"]) == 2
+    assert ENV_VAR in capsys.readouterr().err
+    assert main(["full-order", "--digit-model", str(tmp_path / "missing.xml")]) == 2
+    assert "not found" in capsys.readouterr().err

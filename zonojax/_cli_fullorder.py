@@ -30,7 +30,6 @@ def register(subparsers) -> None:
     p.add_argument("--digit-model", type=Path, default=None, help="digit-v3.xml (else $ZONOJAX_DIGIT_MODEL)")
     p.add_argument("--json", type=Path, default=None, help="write metrics here")
     p.add_argument("--out", type=Path, default=None, help="folder for the tracking figure and trial data")
-    p.add_argument("--render", action="store_true", help="also render a clip of trial 0 (needs an OpenGL backend)")
     p.set_defaults(func=run)
 
 
@@ -87,8 +86,4 @@ def run(args) -> int:
             print(f"wrote {args.out / 'fig_full_body.png'}")
         except ImportError as err:  # matplotlib missing (e.g. a bare GPU image): data is saved
             print(f"figure skipped ({err}); redraw with experiments/fig_full_body.py --from")
-        if args.render:
-            from zonojax.fullorder._render import render_clip
-
-            render_clip(sim, res, args.out / "full_order_clip.mp4")
     return 0

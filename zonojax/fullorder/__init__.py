@@ -13,6 +13,16 @@ from zonojax.fullorder._controller import (
     standing_qpos,
 )
 from zonojax.fullorder._kinematics import LegModel, foot_jacobian, foot_pose, ik, leg_model
+from zonojax.fullorder._sim import (
+    Sim,
+    TrialConfig,
+    TrialResult,
+    default_plans,
+    make_sim,
+    run_standing,
+    run_trials,
+    tracking_metrics,
+)
 from zonojax.fullorder._model import (
     ENV_VAR,
     KEPT_PAIRS,
@@ -33,9 +43,17 @@ __all__ = [
     "LegModel",
     "ModelConfig",
     "Setup",
+    "Sim",
+    "TrialConfig",
+    "TrialResult",
     "adapt_spec",
     "alip_placement",
     "control",
+    "default_plans",
+    "make_sim",
+    "run_standing",
+    "run_trials",
+    "tracking_metrics",
     "foot_jacobian",
     "foot_pose",
     "ik",

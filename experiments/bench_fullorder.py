@@ -34,7 +34,9 @@ def median_time(fn, repeats):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--worlds", type=int, nargs="+", default=[1024])
     ap.add_argument("--c-steps", type=int, default=2000)
     ap.add_argument("--rollout-worlds", type=int, default=64)
@@ -58,11 +60,26 @@ def main(argv=None):
     m = sim.model
     q0 = sim.qpos_stand
     cs0 = init_ctrl_state(sim.setup, jnp.asarray(q0, jnp.float32), walking=False)
-    u0, _ = control(sim.setup, sim.cfg, cs0, jnp.asarray(q0, jnp.float32), jnp.zeros(m.nv, jnp.float32),
-                    Command(jnp.float32(0), jnp.float32(0)), m.opt.timestep)
+    u0, _ = control(
+        sim.setup,
+        sim.cfg,
+        cs0,
+        jnp.asarray(q0, jnp.float32),
+        jnp.zeros(m.nv, jnp.float32),
+        Command(jnp.float32(0), jnp.float32(0)),
+        m.opt.timestep,
+    )
     u0 = np.asarray(u0, np.float64)
-    out = dict(machine=dict(device=str(jax.devices()[0]), backend=jax.default_backend(), cpus=os.cpu_count(),
-                            mujoco=mujoco.__version__), timestep=m.opt.timestep, results=[])
+    out = {
+        "machine": {
+            "device": str(jax.devices()[0]),
+            "backend": jax.default_backend(),
+            "cpus": os.cpu_count(),
+            "mujoco": mujoco.__version__,
+        },
+        "timestep": m.opt.timestep,
+        "results": [],
+    }
     print(json.dumps(out["machine"]))
 
     if not args.skip_c:
@@ -76,7 +93,13 @@ def main(argv=None):
                 mujoco.mj_step(m, d)
 
         t = median_time(c_single, args.repeats)
-        r = dict(name="C MuJoCo, 1 thread", worlds=1, steps=args.c_steps, run_s=t, env_steps_per_s=args.c_steps / t)
+        r = {
+            "name": "C MuJoCo, 1 thread",
+            "worlds": 1,
+            "steps": args.c_steps,
+            "run_s": t,
+            "env_steps_per_s": args.c_steps / t,
+        }
         out["results"].append(r)
         print(r, flush=True)
 
@@ -97,8 +120,13 @@ def main(argv=None):
 
         t = median_time(c_roll, args.repeats)
         steps = B * args.rollout_steps
-        r = dict(name=f"C MuJoCo, mujoco.rollout {nthread} threads", worlds=B, steps=args.rollout_steps, run_s=t,
-                 env_steps_per_s=steps / t)
+        r = {
+            "name": f"C MuJoCo, mujoco.rollout {nthread} threads",
+            "worlds": B,
+            "steps": args.rollout_steps,
+            "run_s": t,
+            "env_steps_per_s": steps / t,
+        }
         out["results"].append(r)
         print(r, flush=True)
 
@@ -106,42 +134,57 @@ def main(argv=None):
     d0 = mjx.make_data(mx)
     dtype = d0.qpos.dtype
     for B in args.worlds:
-        data = jax.vmap(lambda _: d0.replace(qpos=jnp.asarray(q0, dtype), ctrl=jnp.asarray(u0, dtype)))(jnp.arange(B))
+        data = jax.vmap(
+            lambda _: d0.replace(qpos=jnp.asarray(q0, dtype), ctrl=jnp.asarray(u0, dtype))
+        )(jnp.arange(B))
         K = args.mjx_steps
 
         @jax.jit
         def run(d):
-            return jax.lax.fori_loop(0, K, lambda i, dd: jax.vmap(lambda x: mjx.step(mx, x))(dd), d)
+            return jax.lax.fori_loop(0, K, lambda i, dd: jax.vmap(lambda x: mjx.step(mx, x))(dd), d)  # noqa: B023
 
         t0 = time.perf_counter()
         comp = run.lower(data).compile()
         t_comp = time.perf_counter() - t0
-        t = median_time(lambda: jax.block_until_ready(comp(data)), args.repeats)
-        r = dict(name="MJX open loop", worlds=B, steps=K, compile_s=t_comp, run_s=t, env_steps_per_s=B * K / t)
+        t = median_time(lambda: jax.block_until_ready(comp(data)), args.repeats)  # noqa: B023
+        r = {
+            "name": "MJX open loop",
+            "worlds": B,
+            "steps": K,
+            "compile_s": t_comp,
+            "run_s": t,
+            "env_steps_per_s": B * K / t,
+        }
         out["results"].append(r)
         print(r, flush=True)
         if args.closed_loop:
             setup, cfg = sim.setup, sim.cfg
             cs = jax.vmap(lambda _: cs0)(jnp.arange(B))
             cmd = Command(jnp.zeros(B, jnp.float32), jnp.zeros(B, jnp.float32))
-            ctl = jax.vmap(lambda c, qp, qv, cm: control(setup, cfg, c, qp, qv, cm, m.opt.timestep))
+            ctl = jax.vmap(lambda c, qp, qv, cm: control(setup, cfg, c, qp, qv, cm, m.opt.timestep))  # noqa: B023
 
             @jax.jit
             def run_cl(d, c):
                 def body(i, x):
                     dd, cc = x
-                    u, cc = ctl(cc, dd.qpos, dd.qvel, cmd)
+                    u, cc = ctl(cc, dd.qpos, dd.qvel, cmd)  # noqa: B023
                     dd = dd.replace(ctrl=u.astype(dtype))
                     return jax.vmap(lambda y: mjx.step(mx, y))(dd), cc
 
-                return jax.lax.fori_loop(0, K, body, (d, c))
+                return jax.lax.fori_loop(0, K, body, (d, c))  # noqa: B023
 
             t0 = time.perf_counter()
             comp = run_cl.lower(data, cs).compile()
             t_comp = time.perf_counter() - t0
-            t = median_time(lambda: jax.block_until_ready(comp(data, cs)), args.repeats)
-            r = dict(name="MJX closed loop (JAX controller + physics)", worlds=B, steps=K, compile_s=t_comp, run_s=t,
-                     env_steps_per_s=B * K / t)
+            t = median_time(lambda: jax.block_until_ready(comp(data, cs)), args.repeats)  # noqa: B023
+            r = {
+                "name": "MJX closed loop (JAX controller + physics)",
+                "worlds": B,
+                "steps": K,
+                "compile_s": t_comp,
+                "run_s": t,
+                "env_steps_per_s": B * K / t,
+            }
             out["results"].append(r)
             print(r, flush=True)
     base = out["results"][0]["env_steps_per_s"] if out["results"] else None
@@ -152,8 +195,10 @@ def main(argv=None):
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)
     for r in out["results"]:
-        print(f"{r['name']:48s} worlds {r['worlds']:5d}  {r['env_steps_per_s']:12.0f} env-steps/s"
-              f"  x{r.get('ratio_vs_c_single', float('nan')):.2f}")
+        print(
+            f"{r['name']:48s} worlds {r['worlds']:5d}  {r['env_steps_per_s']:12.0f} env-steps/s"
+            f"  x{r.get('ratio_vs_c_single', float('nan')):.2f}"
+        )
     return 0
 
 

@@ -14,7 +14,9 @@ from pathlib import Path
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--from", dest="src", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path("figs"))
     ap.add_argument("--trials", type=int, default=4)
@@ -24,7 +26,18 @@ def main(argv=None):
     if args.src is None:
         from zonojax.cli import main as cli
 
-        return cli(["full-order", "--trials", str(args.trials), "--steps", str(args.steps), "--out", str(args.out), *rest])
+        return cli(
+            [
+                "full-order",
+                "--trials",
+                str(args.trials),
+                "--steps",
+                str(args.steps),
+                "--out",
+                str(args.out),
+                *rest,
+            ]
+        )
     import numpy as np
 
     from zonojax.fullorder._figure import plot_tracking

@@ -25,7 +25,7 @@ W = math.sqrt(9.81 / CFG.com_height)
 def _integrate(x, l, t, n=4000):
     """RK4 of the ALIP x' = l, l' = w^2 x (independent of the closed form)."""
     h = t / n
-    f = lambda s: np.array([s[1], W**2 * s[0]])  # noqa: E731
+    f = lambda s: np.array([s[1], W**2 * s[0]])
     s = np.array([x, l], float)
     for _ in range(n):
         k1 = f(s)
@@ -36,9 +36,13 @@ def _integrate(x, l, t, n=4000):
     return s
 
 
-@pytest.mark.parametrize("x,l,t_left,l_des", [(0.05, 0.3, 0.25, 0.5), (-0.1, 0.2, 0.4, 0.0), (0.02, -0.1, 0.1, 0.3)])
+@pytest.mark.parametrize(
+    "x,l,t_left,l_des", [(0.05, 0.3, 0.25, 0.5), (-0.1, 0.2, 0.4, 0.0), (0.02, -0.1, 0.1, 0.3)]
+)
 def test_alip_placement_matches_integration(x, l, t_left, l_des):
-    p, x_T, l_T = alip_placement(CFG, jnp.float32(x), jnp.float32(l), jnp.float32(t_left), jnp.float32(l_des))
+    p, x_T, l_T = alip_placement(
+        CFG, jnp.float32(x), jnp.float32(l), jnp.float32(t_left), jnp.float32(l_des)
+    )
     ref = _integrate(x, l, t_left)
     np.testing.assert_allclose([x_T, l_T], ref, rtol=1e-4, atol=1e-5)
     # placing the foot at p (relative to the CoM) gives l_des at the end of the next step
@@ -72,7 +76,9 @@ def test_stands_10_seconds(sim):
 def test_batched_walk_stays_upright_and_tracks(sim):
     """Two randomised worlds, 5 steps under the jitted, vmapped controller (C physics)."""
     plans = default_plans(jax.random.PRNGKey(0), 2, 5, v=0.3, max_turn=0.0, params=LIPParams())
-    res = run_trials(sim, plans, jax.random.PRNGKey(1), TrialConfig(push_force=0.0), backend="c", progress=False)
+    res = run_trials(
+        sim, plans, jax.random.PRNGKey(1), TrialConfig(push_force=0.0), backend="c", progress=False
+    )
     assert not res.fell.any()
     assert np.all(np.isfinite(res.trace))
     assert np.nanmin(res.trace[..., 5]) > 0.8  # pelvis height
@@ -80,3 +86,22 @@ def test_batched_walk_stays_upright_and_tracks(sim):
     assert np.all(res.actual[:, -1, 0] - res.actual[:, 0, 0] > 0.15)
     m = tracking_metrics(res)
     assert m["fall_rate"] == 0.0 and m["position_rmse_m"] < 0.3 and m["heading_rmse_deg"] < 10
+
+
+def test_com_state_matches_mujoco_subtree():
+    """Whole-body CoM position/velocity from xipos/cvel equals MuJoCo's subtree_com/linvel."""
+    import mujoco
+
+    from zonojax.fullorder import load_model
+    from zonojax.fullorder._sim import com_state
+
+    m = load_model()
+    d = mujoco.MjData(m)
+    d.qpos[2] = 1.5
+    d.qvel[:] = np.random.default_rng(0).normal(0, 0.5, m.nv)
+    mujoco.mj_forward(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    with jax.default_device(jax.devices("cpu")[0]):
+        c, v = com_state(jnp.asarray(m.body_mass), d.xipos, d.cvel, d.subtree_com)
+    np.testing.assert_allclose(c, d.subtree_com[1], atol=1e-5)
+    np.testing.assert_allclose(v, d.subtree_linvel[1], atol=1e-5)

@@ -23,7 +23,7 @@ def legs(model):
 
 def _mujoco_foot(m, side, q):
     d = mujoco.MjData(m)
-    jq = lambda n: m.jnt_qposadr[m.joint(f"{side}-leg/{n}").id]  # noqa: E731
+    jq = lambda n: m.jnt_qposadr[m.joint(f"{side}-leg/{n}").id]
     for n, v in zip(SERIAL_JOINTS, q):
         d.qpos[jq(n)] = v
     d.qpos[jq("tarsus")] = -q[3]
@@ -68,11 +68,11 @@ def _settle(m, targets, seconds=0.8):
 def test_closed_chains_tarsus_and_toe_transmission(model, legs):
     m = model
     t = np.zeros(m.nu)
-    act = lambda n: m.actuator(n).id  # noqa: E731
+    act = lambda n: m.actuator(n).id
     t[act("left-leg/hip-pitch")], t[act("left-leg/knee")] = 0.3, 0.45
     t[act("left-leg/toe-a")], t[act("left-leg/toe-b")] = 0.03, -0.02
     d = _settle(m, t)
-    jq = lambda n: d.qpos[m.jnt_qposadr[m.joint(n).id]]  # noqa: E731
+    jq = lambda n: d.qpos[m.jnt_qposadr[m.joint(n).id]]
     # achilles parallelogram: tarsus = -knee (springs at rest, no load)
     assert jq("left-leg/tarsus") == pytest.approx(-jq("left-leg/knee"), abs=3e-3)
     # toe rods: small motor motions map through the identified Jacobian
@@ -87,19 +87,28 @@ def test_ik_reaches_targets_on_real_kinematics(model, legs, side):
     m, leg = model, legs[side]
     y = 0.17 if side == "left" else -0.17
     solve = jax.jit(lambda p, R: ik(leg, p, R, jnp.zeros(6), iterations=20))
-    for p_des, yaw in [((-0.03, y, -0.92), 0.0), ((0.12, y + 0.03, -0.85), 0.15), ((-0.15, y, -0.95), -0.1)]:
+    for p_des, yaw in [
+        ((-0.03, y, -0.92), 0.0),
+        ((0.12, y + 0.03, -0.85), 0.15),
+        ((-0.15, y, -0.95), -0.1),
+    ]:
         p_des = jnp.asarray(p_des, jnp.float32)
         c, s = np.cos(yaw), np.sin(yaw)
-        R_des = jnp.asarray(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ np.asarray(leg.foot_nominal), jnp.float32)
+        R_des = jnp.asarray(
+            np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ np.asarray(leg.foot_nominal),
+            jnp.float32,
+        )
         q = np.asarray(solve(p_des, R_des), np.float64)
-        p, R = foot_pose(leg, jnp.asarray(q, jnp.float32))
+        p, _R = foot_pose(leg, jnp.asarray(q, jnp.float32))
         np.testing.assert_allclose(p, p_des, atol=1e-4)  # on the serial model
         targets = np.zeros(m.nu)
         names = ["hip-roll", "hip-yaw", "hip-pitch", "knee"]
         for n, v in zip(names, q[:4]):
             targets[m.actuator(f"{side}-leg/{n}").id] = v
         ab = np.linalg.solve(np.asarray(leg.toe_A), q[4:6])
-        targets[m.actuator(f"{side}-leg/toe-a").id], targets[m.actuator(f"{side}-leg/toe-b").id] = ab
+        targets[m.actuator(f"{side}-leg/toe-a").id], targets[m.actuator(f"{side}-leg/toe-b").id] = (
+            ab
+        )
         d = _settle(m, targets)
         g, b = m.geom(f"{side}-foot").id, m.body("torso/base").id
         Rb = d.xmat[b].reshape(3, 3)
@@ -121,7 +130,9 @@ def test_foot_jacobian_matches_finite_differences(legs):
         e = jnp.zeros(6, jnp.float32).at[i].set(eps)
         p1, R1 = foot_pose(leg, q + e)
         p0, R0 = foot_pose(leg, q - e)
-        np.testing.assert_allclose(J[:3, i], (np.asarray(p1) - np.asarray(p0)) / (2 * eps), atol=2e-3)
+        np.testing.assert_allclose(
+            J[:3, i], (np.asarray(p1) - np.asarray(p0)) / (2 * eps), atol=2e-3
+        )
         W = (np.asarray(R1) - np.asarray(R0)) / (2 * eps) @ np.asarray(foot_pose(leg, q)[1]).T
         np.testing.assert_allclose(J[3:, i], [W[2, 1], W[0, 2], W[1, 0]], atol=2e-3)
 
@@ -129,7 +140,9 @@ def test_foot_jacobian_matches_finite_differences(legs):
 def test_ik_vmap_grad_no_nan(legs):
     leg = legs["left"]
     targets = jnp.asarray([[-0.03, 0.17, -0.92], [0.05, 0.2, -0.9]])
-    qs = jax.vmap(lambda p: ik(leg, p, leg.foot_nominal, jnp.zeros(6)))(targets)
+    qs = jax.vmap(lambda p: ik(leg, p, leg.foot_nominal, jnp.zeros(6), iterations=3))(targets)
     assert qs.shape == (2, 6) and bool(jnp.all(jnp.isfinite(qs)))
-    g = jax.grad(lambda p: jnp.sum(ik(leg, p, leg.foot_nominal, jnp.zeros(6), iterations=2) ** 2))(targets[0])
+    g = jax.grad(lambda p: jnp.sum(ik(leg, p, leg.foot_nominal, jnp.zeros(6), iterations=2) ** 2))(
+        targets[0]
+    )
     assert bool(jnp.all(jnp.isfinite(g)))

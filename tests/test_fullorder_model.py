@@ -56,8 +56,12 @@ def test_adaptation_keeps_foot_floor_drops_rest():
     m = load_model()
     assert raw.npair == 21
     pairs = {
-        frozenset((mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, m.pair_geom1[i]),
-                   mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, m.pair_geom2[i])))
+        frozenset(
+            (
+                mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, m.pair_geom1[i]),
+                mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, m.pair_geom2[i]),
+            )
+        )
         for i in range(m.npair)
     }
     assert pairs == {frozenset(p) for p in KEPT_PAIRS}
@@ -88,7 +92,9 @@ def test_c_and_mjx_step_agree():
     d.ctrl[:] = rng.uniform(-0.2, 0.2, m.nu) * m.actuator_ctrlrange[:, 1]
     mx = mjx.put_model(m)
     dx = mjx.make_data(mx)
-    dx = dx.replace(qpos=jnp.asarray(d.qpos, dx.qpos.dtype), ctrl=jnp.asarray(d.ctrl, dx.ctrl.dtype))
+    dx = dx.replace(
+        qpos=jnp.asarray(d.qpos, dx.qpos.dtype), ctrl=jnp.asarray(d.ctrl, dx.ctrl.dtype)
+    )
     n = 40
 
     @jax.jit

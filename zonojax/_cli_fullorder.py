@@ -20,16 +20,30 @@ def register(subparsers) -> None:
     p.add_argument("--trials", type=int, default=64)
     p.add_argument("--steps", type=int, default=25, help="walking steps (0.4 s each) per trial")
     p.add_argument("--speed", type=float, default=0.5, help="plan sagittal speed, m/s")
-    p.add_argument("--max-turn-deg", type=float, default=15.0, help="largest heading change per step")
+    p.add_argument(
+        "--max-turn-deg", type=float, default=15.0, help="largest heading change per step"
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--backend", choices=("auto", "c", "mjx"), default="auto",
-                   help="physics: C MuJoCo (CPU) or MJX; auto = mjx on a GPU, else c")
-    p.add_argument("--plan", type=Path, default=None,
-                   help="optional .npy of LIP states (trials or 1, steps + 1, 4) to track instead of random plans")
+    p.add_argument(
+        "--backend",
+        choices=("auto", "c", "mjx"),
+        default="auto",
+        help="physics: C MuJoCo (CPU) or MJX; auto = mjx on a GPU, else c",
+    )
+    p.add_argument(
+        "--plan",
+        type=Path,
+        default=None,
+        help="optional .npy of LIP states (trials or 1, steps + 1, 4) to track instead of random plans",
+    )
     p.add_argument("--no-push", action="store_true", help="disable the random pushes")
-    p.add_argument("--digit-model", type=Path, default=None, help="digit-v3.xml (else $ZONOJAX_DIGIT_MODEL)")
+    p.add_argument(
+        "--digit-model", type=Path, default=None, help="digit-v3.xml (else $ZONOJAX_DIGIT_MODEL)"
+    )
     p.add_argument("--json", type=Path, default=None, help="write metrics here")
-    p.add_argument("--out", type=Path, default=None, help="folder for the tracking figure and trial data")
+    p.add_argument(
+        "--out", type=Path, default=None, help="folder for the tracking figure and trial data"
+    )
     p.set_defaults(func=run)
 
 
@@ -38,7 +52,13 @@ def run(args) -> int:
     import numpy as np
 
     from zonojax.fullorder import resolve_model_path
-    from zonojax.fullorder._sim import TrialConfig, default_plans, make_sim, run_trials, tracking_metrics
+    from zonojax.fullorder._sim import (
+        TrialConfig,
+        default_plans,
+        make_sim,
+        run_trials,
+        tracking_metrics,
+    )
 
     if args.trials < 1 or args.steps < 2:
         raise ValueError("--trials must be >= 1 and --steps >= 2")
@@ -56,20 +76,36 @@ def run(args) -> int:
         if plans.shape[0] == 1:
             plans = np.repeat(plans, args.trials, 0)
         if plans.shape[0] != args.trials or plans.shape[-1] != 4:
-            raise ValueError(f"--plan must hold (1 or trials, steps + 1, 4) LIP states, got {plans.shape}")
+            raise ValueError(
+                f"--plan must hold (1 or trials, steps + 1, 4) LIP states, got {plans.shape}"
+            )
     else:
-        plans = default_plans(jax.random.fold_in(key, 1), args.trials, args.steps, v=args.speed,
-                              max_turn=math.radians(args.max_turn_deg))
+        plans = default_plans(
+            jax.random.fold_in(key, 1),
+            args.trials,
+            args.steps,
+            v=args.speed,
+            max_turn=math.radians(args.max_turn_deg),
+        )
     tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force)
-    print(f"full-order: {args.trials} trials x {plans.shape[1] - 1} steps, backend {backend}", flush=True)
+    print(
+        f"full-order: {args.trials} trials x {plans.shape[1] - 1} steps, backend {backend}",
+        flush=True,
+    )
     res = run_trials(sim, plans, jax.random.fold_in(key, 2), tc, backend=backend)
     metrics = tracking_metrics(res)
     metrics.update(
-        steps=int(plans.shape[1] - 1), speed_mps=args.speed, max_turn_deg=args.max_turn_deg,
-        backend=backend, device=str(jax.devices()[0]), seed=args.seed,
-        compile_s=res.timing["compile_s"], sim_s=res.timing["run_s"],
+        steps=int(plans.shape[1] - 1),
+        speed_mps=args.speed,
+        max_turn_deg=args.max_turn_deg,
+        backend=backend,
+        device=str(jax.devices()[0]),
+        seed=args.seed,
+        compile_s=res.timing["compile_s"],
+        sim_s=res.timing["run_s"],
         env_steps_per_s=res.timing["env_steps"] / max(res.timing["run_s"], 1e-9),
-        wall_s=time.perf_counter() - t0, push_force_n=tc.push_force,
+        wall_s=time.perf_counter() - t0,
+        push_force_n=tc.push_force,
     )
     print(json.dumps(metrics, indent=2))
     if args.json:
@@ -77,8 +113,14 @@ def run(args) -> int:
         args.json.write_text(json.dumps(metrics, indent=2))
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(args.out / "full_order_trials.npz", plans=res.plans, actual=res.actual,
-                            fell=res.fell, fall_time=res.fall_time, trace=res.trace)
+        np.savez_compressed(
+            args.out / "full_order_trials.npz",
+            plans=res.plans,
+            actual=res.actual,
+            fell=res.fell,
+            fall_time=res.fall_time,
+            trace=res.trace,
+        )
         try:
             from zonojax.fullorder._figure import plot_tracking
 

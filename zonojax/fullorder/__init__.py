@@ -13,16 +13,6 @@ from zonojax.fullorder._controller import (
     standing_qpos,
 )
 from zonojax.fullorder._kinematics import LegModel, foot_jacobian, foot_pose, ik, leg_model
-from zonojax.fullorder._sim import (
-    Sim,
-    TrialConfig,
-    TrialResult,
-    default_plans,
-    make_sim,
-    run_standing,
-    run_trials,
-    tracking_metrics,
-)
 from zonojax.fullorder._model import (
     ENV_VAR,
     KEPT_PAIRS,
@@ -33,13 +23,23 @@ from zonojax.fullorder._model import (
     load_spec,
     resolve_model_path,
 )
+from zonojax.fullorder._sim import (
+    Sim,
+    TrialConfig,
+    TrialResult,
+    default_plans,
+    make_sim,
+    run_standing,
+    run_trials,
+    tracking_metrics,
+)
 
 __all__ = [
+    "ENV_VAR",
+    "KEPT_PAIRS",
     "Command",
     "ControllerConfig",
     "CtrlState",
-    "ENV_VAR",
-    "KEPT_PAIRS",
     "LegModel",
     "ModelConfig",
     "Setup",
@@ -50,10 +50,6 @@ __all__ = [
     "alip_placement",
     "control",
     "default_plans",
-    "make_sim",
-    "run_standing",
-    "run_trials",
-    "tracking_metrics",
     "foot_jacobian",
     "foot_pose",
     "ik",
@@ -63,7 +59,11 @@ __all__ = [
     "load_raw_model",
     "load_spec",
     "make_setup",
+    "make_sim",
     "measure",
     "resolve_model_path",
+    "run_standing",
+    "run_trials",
     "standing_qpos",
+    "tracking_metrics",
 ]

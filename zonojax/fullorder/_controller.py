@@ -58,6 +58,7 @@ class ControllerConfig:
     com_height: float = 0.90  # m, CoM height used by ALIP (measured ~0.9 on the model)
     swing_height: float = 0.08  # m
     stand_width: float = 0.30  # m, feet distance while standing
+    stand_com_ahead: float = 0.0  # m, initial CoM ahead of the feet centres
     kp: tuple = (800.0, 400.0, 800.0, 800.0, 1000.0, 600.0)  # Nm/rad, serial coords
     kd: tuple = (20.0, 10.0, 20.0, 20.0, 10.0, 6.0)  # Nm s/rad
     kp_stance_ankle: float = 20.0
@@ -95,6 +96,7 @@ class Setup(NamedTuple):
 
 def make_setup(m: mujoco.MjModel) -> Setup:
     """Controller setup from a compiled (adapted) model."""
+
     def jq(name):
         return m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]
 
@@ -114,7 +116,9 @@ def make_setup(m: mujoco.MjModel) -> Setup:
     act_idx = np.array([[act(f"{s}-leg/{j}") for j in MOTORS] for s in SIDES])
     arm_names = [f"{s}-arm/{j}" for s in SIDES for j in ARM_POSE]
     arm_act = np.array([act(n) for n in arm_names])
-    arm_target = np.array([(1.0 if n.startswith("left") else -1.0) * ARM_POSE[n.split("/")[1]] for n in arm_names])
+    arm_target = np.array(
+        [(1.0 if n.startswith("left") else -1.0) * ARM_POSE[n.split("/")[1]] for n in arm_names]
+    )
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     com_offset = d.subtree_com[1] - d.xpos[1]
@@ -181,12 +185,16 @@ def measure(setup: Setup, qpos: jax.Array, qvel: jax.Array):
     return p, R, com, vcom, q, dq, jnp.stack(feet_p), jnp.stack(feet_R)
 
 
-def init_ctrl_state(setup: Setup, qpos: jax.Array, walking: bool = True, step_time: float = 0.4) -> CtrlState:
+def init_ctrl_state(
+    setup: Setup, qpos: jax.Array, walking: bool = True, step_time: float = 0.4
+) -> CtrlState:
     """Controller state at the start: left stance, half-way through the step."""
-    p, R, com, vcom, q, dq, fp, fR = measure(setup, qpos, jnp.zeros(54, qpos.dtype))
+    _p, R, _com, _vcom, q, _dq, fp, _fR = measure(setup, qpos, jnp.zeros(54, qpos.dtype))
     yaw = jnp.arctan2(R[1, 0], R[0, 0])
     return CtrlState(
-        t=jnp.asarray(0.5 * step_time, qpos.dtype),  # start mid-step: CoM between the feet ~ periodic orbit
+        t=jnp.asarray(
+            0.5 * step_time, qpos.dtype
+        ),  # start mid-step: CoM between the feet ~ periodic orbit
         stance=jnp.zeros((), jnp.int32),
         k=jnp.zeros((), jnp.int32),
         swing_start=fp[1],
@@ -199,7 +207,9 @@ def init_ctrl_state(setup: Setup, qpos: jax.Array, walking: bool = True, step_ti
     )
 
 
-def alip_placement(cfg: ControllerConfig, x: jax.Array, l: jax.Array, t_left: jax.Array, l_des: jax.Array):
+def alip_placement(
+    cfg: ControllerConfig, x: jax.Array, l: jax.Array, t_left: jax.Array, l_des: jax.Array
+):
     """ALIP foot placement, one axis.
 
     ``x``: CoM minus stance foot (m), ``l = L/(m H)`` (m/s) now; ``t_left`` time to the end of
@@ -221,7 +231,9 @@ def _smooth(s):
     return s * s * (3.0 - 2.0 * s)
 
 
-def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd: Command, dt: float):
+def control(
+    setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd: Command, dt: float
+):
     """One control tick: actuator controls ``(nu,)`` and the next controller state."""
     dtype = qpos.dtype
     p, R, com, vcom, q, dq, fp, fR = measure(setup, qpos, qvel)
@@ -264,27 +276,39 @@ def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd:
     p_next, x_T, _ = alip_placement(cfg, x_rel, v_loc, t_left, l_des)
     p_next = jnp.clip(p_next, -cfg.max_step, cfg.max_step)
     # lateral placement must be on the swing side
-    p_next = p_next.at[1].set(jnp.where(stance == 0, jnp.minimum(p_next[1], -0.05), jnp.maximum(p_next[1], 0.05)))
+    p_next = p_next.at[1].set(
+        jnp.where(stance == 0, jnp.minimum(p_next[1], -0.05), jnp.maximum(p_next[1], 0.05))
+    )
     com_T = stance_pos[:2] + Rh @ x_T
     target_xy = com_T + Rh @ p_next
     ground = stance_pos[2]
     b = _smooth(s / 0.85)
     sw_xy = swing_start[:2] + (target_xy - swing_start[:2]) * b
-    sw_z = ground + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0)) + (swing_start[2] - ground) * (1 - b)
+    sw_z = (
+        ground
+        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
+        + (swing_start[2] - ground) * (1 - b)
+    )
     swing_target = jnp.concatenate([sw_xy, sw_z[None]])
 
     # --- standing targets ---
     mid = 0.5 * (cs.stance_pos + cs.swing_start)
     com_off_w = com - p
-    pel_stand = jnp.concatenate([mid[:2] - com_off_w[:2], jnp.array([ground + cfg.pelvis_height], dtype)])
+    pel_stand = jnp.concatenate(
+        [mid[:2] - com_off_w[:2], jnp.array([ground + cfg.pelvis_height], dtype)]
+    )
     pel_walk = jnp.concatenate([p[:2], jnp.array([ground + cfg.pelvis_height], dtype)])
     pel_des = jnp.where(walking, pel_walk, pel_stand)
 
     # desired world foot poses
     flat_goal = rot_z(yaw_goal)
-    flat_start = rot_z(yaw_start)
-    stance_target = jnp.where(walking, stance_pos, jnp.stack([cs.stance_pos, cs.swing_start])[stance])
-    other_target = jnp.where(walking, swing_target, jnp.stack([cs.stance_pos, cs.swing_start])[swing])
+    rot_z(yaw_start)
+    stance_target = jnp.where(
+        walking, stance_pos, jnp.stack([cs.stance_pos, cs.swing_start])[stance]
+    )
+    other_target = jnp.where(
+        walking, swing_target, jnp.stack([cs.stance_pos, cs.swing_start])[swing]
+    )
 
     taus = []
     q_iks = []
@@ -327,7 +351,9 @@ def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd:
         toe_m = setup.legs[side].toe_A.T @ tau[4:6]
         motor_tau = jnp.concatenate([tau[:4], toe_m])
         u = u.at[setup.act_idx[side]].set(motor_tau)
-    arm_tau = 100.0 * (jnp.asarray(setup.arm_target, dtype) - qpos[setup.arm_q]) - 5.0 * qvel[setup.arm_v]
+    arm_tau = (
+        100.0 * (jnp.asarray(setup.arm_target, dtype) - qpos[setup.arm_q]) - 5.0 * qvel[setup.arm_v]
+    )
     u = u.at[setup.arm_act].set(arm_tau)
     ctrl = jnp.clip(u / setup.gear, setup.ctrl_range[:, 0], setup.ctrl_range[:, 1])
     new_cs = CtrlState(
@@ -345,34 +371,56 @@ def control(setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd:
     return ctrl, new_cs
 
 
-def standing_qpos(m: mujoco.MjModel, setup: Setup, cfg: ControllerConfig, settle_s: float = 0.6) -> np.ndarray:
+def standing_qpos(
+    m: mujoco.MjModel,
+    setup: Setup,
+    cfg: ControllerConfig,
+    settle_s: float = 0.6,
+    com_ahead: float | None = None,
+) -> np.ndarray:
     """A consistent standing configuration (closed chains satisfied, feet flat on the floor,
-    ``cfg.stand_width`` apart), found by IK and a short gravity-free settle with the base held."""
+    ``cfg.stand_width`` apart, whole-body CoM ``com_ahead`` m ahead of the feet centres), found
+    by IK and a short gravity-free settle with the base held (twice: the second pass moves the
+    feet under the CoM measured in the first)."""
     d = mujoco.MjData(m)
-    targets = np.zeros(m.nu)
-    for side in range(2):
-        leg = setup.legs[side]
-        y = (0.5 if side == 0 else -0.5) * cfg.stand_width
-        p_loc = jnp.array([float(setup.com_offset[0]), y, -cfg.pelvis_height + 0.0115])
-        qs = np.asarray(ik(leg, p_loc, leg.foot_nominal, jnp.zeros(6), iterations=20))
-        toe_m = np.linalg.solve(np.asarray(leg.toe_A), qs[4:6])
-        targets[setup.act_idx[side]] = np.concatenate([qs[:4], toe_m])
-    targets[setup.arm_act] = setup.arm_target
     mq = m.jnt_qposadr[m.actuator_trnid[:, 0]]
     mv = m.jnt_dofadr[m.actuator_trnid[:, 0]]
-    grav = m.opt.gravity.copy()
-    m.opt.gravity[:] = 0
     base = np.array([0, 0, cfg.pelvis_height + 0.3, 1, 0, 0, 0.0])
-    try:
-        for _ in range(int(settle_s / m.opt.timestep)):
-            d.ctrl[:] = np.clip((400 * (targets - d.qpos[mq]) - 8 * d.qvel[mv]) / m.actuator_gear[:, 0], -1e3, 1e3)
-            d.qpos[:7] = base
-            d.qvel[:6] = 0
-            mujoco.mj_step(m, d)
-    finally:
-        m.opt.gravity[:] = grav
-    mujoco.mj_forward(m, d)
-    lowest = min(d.geom_xpos[m.geom(f"{s}-foot").id][2] for s in SIDES) - 0.0115
+    foot_ids = [m.geom(f"{s}-foot").id for s in SIDES]
+
+    def settle(x_foot):
+        targets = np.zeros(m.nu)
+        for side in range(2):
+            leg = setup.legs[side]
+            y = (0.5 if side == 0 else -0.5) * cfg.stand_width
+            p_loc = jnp.array([x_foot, y, -cfg.pelvis_height + 0.0115])
+            qs = np.asarray(ik(leg, p_loc, leg.foot_nominal, jnp.zeros(6), iterations=20))
+            toe_m = np.linalg.solve(np.asarray(leg.toe_A), qs[4:6])
+            targets[setup.act_idx[side]] = np.concatenate([qs[:4], toe_m])
+        targets[setup.arm_act] = setup.arm_target
+        mujoco.mj_resetData(m, d)
+        grav = m.opt.gravity.copy()
+        m.opt.gravity[:] = 0
+        try:
+            for _ in range(int(settle_s / m.opt.timestep)):
+                d.ctrl[:] = np.clip(
+                    (400 * (targets - d.qpos[mq]) - 8 * d.qvel[mv]) / m.actuator_gear[:, 0],
+                    -1e3,
+                    1e3,
+                )
+                d.qpos[:7] = base
+                d.qvel[:6] = 0
+                mujoco.mj_step(m, d)
+        finally:
+            m.opt.gravity[:] = grav
+        mujoco.mj_forward(m, d)
+
+    com_ahead = cfg.stand_com_ahead if com_ahead is None else com_ahead
+    x0 = float(setup.com_offset[0])
+    settle(x0)
+    feet_x = np.mean([d.geom_xpos[g][0] for g in foot_ids])
+    settle(x0 + (d.subtree_com[1][0] - feet_x) - com_ahead)
+    lowest = min(d.geom_xpos[g][2] for g in foot_ids) - 0.0115
     qpos = d.qpos.copy()
     qpos[2] -= lowest
     return qpos

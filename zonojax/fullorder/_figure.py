@@ -45,7 +45,9 @@ def plot_tracking(res, path: str | Path, trial: int | None = None):
     ax[2].set_ylabel("sagittal velocity [m/s]")
     ax[2].set_title("sagittal velocity")
     ax[2].legend(fontsize=7)
-    fig.suptitle(f"Full-order Digit v3 tracking a LIP plan (trial {trial}{', fell' if fell[trial] else ''})")
+    fig.suptitle(
+        f"Full-order Digit v3 tracking a LIP plan (trial {trial}{', fell' if fell[trial] else ''})"
+    )
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=130)

@@ -25,7 +25,16 @@ import mujoco
 import numpy as np
 
 SIDES = ("left", "right")
-SERIAL_BODIES = ("hip-roll", "hip-yaw", "hip-pitch", "knee", "shin", "tarsus", "toe-pitch", "toe-roll")
+SERIAL_BODIES = (
+    "hip-roll",
+    "hip-yaw",
+    "hip-pitch",
+    "knee",
+    "shin",
+    "tarsus",
+    "toe-pitch",
+    "toe-roll",
+)
 SERIAL_JOINTS = ("hip-roll", "hip-yaw", "hip-pitch", "knee", "toe-pitch", "toe-roll")
 MOTORS = ("hip-roll", "hip-yaw", "hip-pitch", "knee", "toe-a", "toe-b")
 FOOT_HALF_THICKNESS = 0.0115  # m
@@ -73,7 +82,9 @@ def axis_angle(axis: jax.Array, angle: jax.Array) -> jax.Array:
 def rot_z(yaw: jax.Array) -> jax.Array:
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     z, o = jnp.zeros_like(yaw), jnp.ones_like(yaw)
-    return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2)
+    return jnp.stack(
+        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
+    )
 
 
 def serial_angles(q: jax.Array) -> jax.Array:

@@ -56,7 +56,9 @@ def resolve_model_path(path: str | os.PathLike | None = None) -> Path:
             )
     p = Path(path).expanduser()
     if not p.is_file():
-        raise FileNotFoundError(f"Digit model not found at {str(p)!r} (from --digit-model or {ENV_VAR})")
+        raise FileNotFoundError(
+            f"Digit model not found at {str(p)!r} (from --digit-model or {ENV_VAR})"
+        )
     return p
 
 

@@ -35,6 +35,10 @@ from zonojax.fullorder._controller import (
 from zonojax.fullorder._model import ModelConfig, load_model
 from zonojax.lip import LIPParams, rollout
 
+_MODEL_CONFIG = ModelConfig()
+_CONTROLLER_CONFIG = ControllerConfig()
+_LIP_PARAMS = LIPParams()
+
 
 @dataclasses.dataclass(frozen=True)
 class TrialConfig:
@@ -48,6 +52,7 @@ class TrialConfig:
     push_window: tuple = (1.0, 4.0)  # s, push start drawn uniformly in this window
     k_pos: float = 1.0  # 1/s, along-track position error -> velocity command
     k_cross: float = 0.1  # rad/m, cross-track position error -> heading command
+    v_corr_max: float = 0.2  # m/s, largest position-feedback velocity correction
     fall_height: float = 0.6  # m, pelvis below this = fall
     fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
     log_every: int = 10  # ticks between trace samples
@@ -62,7 +67,9 @@ class Sim(NamedTuple):
     qpos_stand: np.ndarray
 
 
-def make_sim(path=None, model_config: ModelConfig = ModelConfig(), cfg: ControllerConfig = ControllerConfig()) -> Sim:
+def make_sim(
+    path=None, model_config: ModelConfig = _MODEL_CONFIG, cfg: ControllerConfig = _CONTROLLER_CONFIG
+) -> Sim:
     """Load and adapt the model, build the controller setup and the standing pose."""
     m = load_model(path, model_config)
     setup = make_setup(m)
@@ -82,14 +89,39 @@ def _yaw(R):
     return jnp.arctan2(R[1, 0], R[0, 0])
 
 
-def _tick(sim: Sim, tc: TrialConfig, carry: TickCarry, qpos, qvel, plan, push, dt):
+def com_state(body_mass: jax.Array, xipos, cvel, subtree_com):
+    """True whole-body CoM position and velocity ``(3,), (3,)`` from the simulator's
+    ``xipos (nbody, 3)``, ``cvel (nbody, 6)`` (rotation first, about the tree's CoM) and
+    ``subtree_com``: ``v_i = v_lin + w x (xipos_i - c)``, mass-weighted."""
+    c = subtree_com[1]
+    v = cvel[:, 3:] + jnp.cross(cvel[:, :3], xipos - c)
+    m = body_mass[:, None]
+    return jnp.sum(m * xipos, 0) / jnp.sum(m), jnp.sum(m * v, 0) / jnp.sum(m)
+
+
+def _tick(
+    sim: Sim,
+    tc: TrialConfig,
+    carry: TickCarry,
+    qpos,
+    qvel,
+    plan,
+    push,
+    dt,
+    com_true=None,
+    vcom_true=None,
+):
     """One control tick for one world: ``(carry', ctrl (nu,), xfrc (6,), trace (6,))``.
 
     ``plan (N + 1, 4)`` LIP states; ``push (4,)``: start time, duration, force x, force y.
+    ``com_true``/``vcom_true``: the simulator's whole-body CoM state, used for logging and
+    metrics (the controller itself uses its own pelvis-based estimate).
     """
     setup, cfg = sim.setup, sim.cfg
     n = plan.shape[0] - 1
     p, R, com, vcom, *_ = measure(setup, qpos, qvel)
+    com_log = com if com_true is None else com_true
+    vcom_log = vcom if vcom_true is None else vcom_true
     yaw = _yaw(R)
     cs = carry.cs
     k = jnp.clip(cs.k, 0, n - 1)
@@ -98,17 +130,17 @@ def _tick(sim: Sim, tc: TrialConfig, carry: TickCarry, qpos, qvel, plan, push, d
     s = jnp.clip(cs.t / cfg.step_time, 0.0, 1.0)
     ref = plan[k, :2] + (nxt[:2] - plan[k, :2]) * s
     th = nxt[3]
-    err = ref - com[:2]
+    err = ref - com_log[:2]  # tracking feedback on the whole-body CoM
     along = jnp.cos(th) * err[0] + jnp.sin(th) * err[1]
     cross = -jnp.sin(th) * err[0] + jnp.cos(th) * err[1]
-    v_cmd = nxt[2] + jnp.clip(tc.k_pos * along, -0.2, 0.2)
+    v_cmd = nxt[2] + jnp.clip(tc.k_pos * along, -tc.v_corr_max, tc.v_corr_max)
     yaw_cmd = th + jnp.clip(tc.k_cross * cross, -0.1, 0.1)
     ctrl, cs_new = control(setup, cfg, cs, qpos, qvel, Command(v=v_cmd, yaw=yaw_cmd), dt)
     # log the robot at contacts (cs.k increments at a contact)
     switched = cs_new.k > cs.k
     j = jnp.clip(cs_new.k, 0, n)
-    v_sag = jnp.cos(yaw) * vcom[0] + jnp.sin(yaw) * vcom[1]
-    row = jnp.stack([com[0], com[1], v_sag, yaw])
+    v_sag = jnp.cos(yaw) * vcom_log[0] + jnp.sin(yaw) * vcom_log[1]
+    row = jnp.stack([com_log[0], com_log[1], v_sag, yaw])
     log = jnp.where(switched & ~carry.logged[j], carry.log.at[j].set(row), carry.log)
     logged = carry.logged.at[j].set(carry.logged[j] | switched)
     tilt = jnp.arccos(jnp.clip(R[2, 2], -1.0, 1.0))
@@ -116,24 +148,42 @@ def _tick(sim: Sim, tc: TrialConfig, carry: TickCarry, qpos, qvel, plan, push, d
     fell = carry.fell | fell_now
     fall_time = jnp.where(fell_now & ~carry.fell, carry.t, carry.fall_time)
     on = (carry.t >= push[0]) & (carry.t < push[0] + push[1])
-    xfrc = jnp.zeros(6, qpos.dtype).at[0].set(jnp.where(on, push[2], 0.0)).at[1].set(jnp.where(on, push[3], 0.0))
-    trace = jnp.stack([carry.t, com[0], com[1], v_sag, yaw, p[2]])
+    xfrc = (
+        jnp.zeros(6, qpos.dtype)
+        .at[0]
+        .set(jnp.where(on, push[2], 0.0))
+        .at[1]
+        .set(jnp.where(on, push[3], 0.0))
+    )
+    trace = jnp.stack([carry.t, com_log[0], com_log[1], v_sag, yaw, p[2]])
     new = TickCarry(cs_new, carry.t + dt, fell, fall_time, log, logged)
     return new, ctrl, xfrc, trace
 
 
-def _init_carry(sim: Sim, qpos, plan):
+def _init_carry(sim: Sim, qpos, plan, com_true=None):
     cs = init_ctrl_state(sim.setup, qpos, walking=True, step_time=sim.cfg.step_time)
-    p, R, com, vcom, *_ = measure(sim.setup, qpos, jnp.zeros(sim.model.nv, qpos.dtype))
+    _p, R, com, _vcom, *_ = measure(sim.setup, qpos, jnp.zeros(sim.model.nv, qpos.dtype))
+    com = com if com_true is None else com_true
     n1 = plan.shape[0]
     log = jnp.zeros((n1, 4), qpos.dtype).at[0].set(jnp.stack([com[0], com[1], 0.0, _yaw(R)]))
     logged = jnp.zeros(n1, bool).at[0].set(True)
-    return TickCarry(cs, jnp.zeros((), qpos.dtype), jnp.zeros((), bool), jnp.full((), jnp.inf, qpos.dtype), log, logged)
+    return TickCarry(
+        cs,
+        jnp.zeros((), qpos.dtype),
+        jnp.zeros((), bool),
+        jnp.full((), jnp.inf, qpos.dtype),
+        log,
+        logged,
+    )
 
 
 def default_plans(
-    key: jax.Array, trials: int, steps: int, v: float = 0.5, max_turn: float = math.radians(15.0),
-    params: LIPParams = LIPParams(),
+    key: jax.Array,
+    trials: int,
+    steps: int,
+    v: float = 0.5,
+    max_turn: float = math.radians(15.0),
+    params: LIPParams = _LIP_PARAMS,
 ) -> jax.Array:
     """Random ROM plans through ``zonojax.lip.rollout``: ``(trials, steps + 1, 4)``.
 
@@ -162,17 +212,35 @@ def default_plans(
 def _randomise(sim: Sim, tc: TrialConfig, key, trials, horizon_s):
     ks = jax.random.split(key, 6)
     q = np.repeat(sim.qpos_stand[None], trials, 0).astype(np.float64)
-    dxy = np.asarray(jax.random.uniform(ks[0], (trials, 2), minval=-tc.pos_noise, maxval=tc.pos_noise))
-    yaw = np.asarray(jax.random.uniform(ks[1], (trials,), minval=-tc.yaw_noise, maxval=tc.yaw_noise))
+    dxy = np.asarray(
+        jax.random.uniform(ks[0], (trials, 2), minval=-tc.pos_noise, maxval=tc.pos_noise)
+    )
+    yaw = np.asarray(
+        jax.random.uniform(ks[1], (trials,), minval=-tc.yaw_noise, maxval=tc.yaw_noise)
+    )
     q[:, :2] += dxy
     # rotate the whole robot about z by yaw: base quaternion (w, 0, 0, sin) composition
     qz = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], -1)
     q[:, 3:7] = qz  # standing pose has identity base orientation
     vel = np.zeros((trials, sim.model.nv))
-    vel[:, :2] = np.asarray(jax.random.uniform(ks[2], (trials, 2), minval=-tc.vel_noise, maxval=tc.vel_noise))
-    t0 = np.asarray(jax.random.uniform(ks[3], (trials,), minval=tc.push_window[0], maxval=min(tc.push_window[1], horizon_s)))
+    vel[:, :2] = np.asarray(
+        jax.random.uniform(ks[2], (trials, 2), minval=-tc.vel_noise, maxval=tc.vel_noise)
+    )
+    t0 = np.asarray(
+        jax.random.uniform(
+            ks[3], (trials,), minval=tc.push_window[0], maxval=min(tc.push_window[1], horizon_s)
+        )
+    )
     ang = np.asarray(jax.random.uniform(ks[4], (trials,), minval=0, maxval=2 * np.pi))
-    push = np.stack([t0, np.full(trials, tc.push_duration), tc.push_force * np.cos(ang), tc.push_force * np.sin(ang)], -1)
+    push = np.stack(
+        [
+            t0,
+            np.full(trials, tc.push_duration),
+            tc.push_force * np.cos(ang),
+            tc.push_force * np.sin(ang),
+        ],
+        -1,
+    )
     return q, vel, push
 
 
@@ -191,11 +259,16 @@ class TrialResult(NamedTuple):
 
 def _horizon_ticks(sim, steps):
     dt = sim.model.opt.timestep
-    return int(round((steps - 0.5) * sim.cfg.step_time / dt)) + 2
+    return round((steps - 0.5) * sim.cfg.step_time / dt) + 2
 
 
 def run_trials(
-    sim: Sim, plans, key=None, tc: TrialConfig = TrialConfig(), backend: str = "c", progress: bool = True,
+    sim: Sim,
+    plans,
+    key=None,
+    tc: TrialConfig = TrialConfig(),
+    backend: str = "c",
+    progress: bool = True,
     randomise: bool = True,
 ) -> TrialResult:
     """Simulate ``plans (B, N+1, 4)`` closed loop; ``backend`` ``"c"`` (C MuJoCo physics,
@@ -217,15 +290,31 @@ def run_trials(
         v0 = np.zeros((B, m.nv))
         push = np.zeros((B, 4))
         push[:, 0] = 1e9
-    # plans start at the robot's initial CoM and heading
-    carry0 = jax.vmap(lambda q, pl: _init_carry(sim, q, pl))(jnp.asarray(q0, jnp.float32), plans)
+    # plans start at the robot's initial (true) CoM and heading
+    com0 = []
+    d = mujoco.MjData(m)
+    for q in q0:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        com0.append(d.subtree_com[1].copy())
+    com0 = jnp.asarray(np.stack(com0), jnp.float32)
+    carry0 = jax.vmap(lambda q, pl, c: _init_carry(sim, q, pl, c))(
+        jnp.asarray(q0, jnp.float32), plans, com0
+    )
     start = carry0.log[:, 0]
     c, s = jnp.cos(start[:, 3]), jnp.sin(start[:, 3])
     px = plans[..., 0] * c[:, None] - plans[..., 1] * s[:, None] + start[:, 0:1]
     py = plans[..., 0] * s[:, None] + plans[..., 1] * c[:, None] + start[:, 1:2]
     plans = plans.at[..., 0].set(px).at[..., 1].set(py).at[..., 3].add(start[:, 3:4])
     push = jnp.asarray(push, jnp.float32)
-    tick_b = jax.vmap(lambda cr, qp, qv, pl, pu: _tick(sim, tc, cr, qp, qv, pl, pu, dt))
+    body_mass = jnp.asarray(m.body_mass, jnp.float32)
+
+    def tick_one(cr, qp, qv, pl, pu, xipos, cvel, scom):
+        c, v = com_state(body_mass, xipos, cvel, scom)
+        return _tick(sim, tc, cr, qp, qv, pl, pu, dt, c, v)
+
+    tick_b = jax.vmap(tick_one)
     if backend == "c":
         return _run_c(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
     return _run_mjx(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
@@ -235,7 +324,14 @@ def _finish(plans, carry, traces, timing):
     actual = np.asarray(carry.log)
     logged = np.asarray(carry.logged)
     actual = np.where(logged[..., None], actual, np.nan)
-    return TrialResult(np.asarray(plans), actual, np.asarray(carry.fell), np.asarray(carry.fall_time), traces, timing)
+    return TrialResult(
+        np.asarray(plans),
+        actual,
+        np.asarray(carry.fell),
+        np.asarray(carry.fall_time),
+        traces,
+        timing,
+    )
 
 
 def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
@@ -248,9 +344,12 @@ def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
     tick = jax.jit(tick_b)
     traces = []
     t_start = time.perf_counter()
-    qp = np.stack([d.qpos for d in datas]).astype(np.float32)
-    qv = np.stack([d.qvel for d in datas]).astype(np.float32)
-    carry, ctrl, xfrc, tr = tick(carry, qp, qv, plans, push)
+
+    def obs():
+        f = lambda name: np.stack([getattr(d, name) for d in datas]).astype(np.float32)
+        return f("qpos"), f("qvel"), f("xipos"), f("cvel"), f("subtree_com")
+
+    carry, ctrl, xfrc, tr = tick(carry, *obs()[:2], plans, push, *obs()[2:])
     jax.block_until_ready(ctrl)
     t_compile = time.perf_counter() - t_start
     t_run = time.perf_counter()
@@ -262,13 +361,20 @@ def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
             mujoco.mj_step(m, d)
         if i % tc.log_every == 0:
             traces.append(np.asarray(tr))
-        qp = np.stack([d.qpos for d in datas]).astype(np.float32)
-        qv = np.stack([d.qvel for d in datas]).astype(np.float32)
-        carry, ctrl, xfrc, tr = tick(carry, qp, qv, plans, push)
+        o = obs()
+        carry, ctrl, xfrc, tr = tick(carry, o[0], o[1], plans, push, *o[2:])
         if progress and i % 1000 == 0:
-            print(f"  t = {i * m.opt.timestep:5.1f} s  fallen {int(np.sum(np.asarray(carry.fell)))}/{len(datas)}", flush=True)
+            print(
+                f"  t = {i * m.opt.timestep:5.1f} s  fallen {int(np.sum(np.asarray(carry.fell)))}/{len(datas)}",
+                flush=True,
+            )
     t_run = time.perf_counter() - t_run
-    timing = dict(backend="c", compile_s=t_compile, run_s=t_run, env_steps=ticks * len(datas))
+    timing = {
+        "backend": "c",
+        "compile_s": t_compile,
+        "run_s": t_run,
+        "env_steps": ticks * len(datas),
+    }
     return _finish(plans, carry, np.stack(traces, 1), timing)
 
 
@@ -280,7 +386,9 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
     B = q0.shape[0]
     d0 = mjx.make_data(mx)
     dtype = d0.qpos.dtype
-    data = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v))(jnp.asarray(q0, dtype), jnp.asarray(v0, dtype))
+    data = jax.vmap(lambda q, v: d0.replace(qpos=q, qvel=v))(
+        jnp.asarray(q0, dtype), jnp.asarray(v0, dtype)
+    )
     data = jax.vmap(lambda d: mjx.forward(mx, d))(data)
     every = tc.log_every
     blocks = ticks // every
@@ -290,12 +398,17 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
 
         def one(i, cd):
             cr, d = cd
-            cr, ctrl, xfrc, _ = tick_b(cr, d.qpos, d.qvel, plans, push)
-            d = d.replace(ctrl=ctrl.astype(dtype), xfrc_applied=d.xfrc_applied.at[:, 1].set(xfrc.astype(dtype)))
+            cr, ctrl, xfrc, _ = tick_b(
+                cr, d.qpos, d.qvel, plans, push, d.xipos, d.cvel, d.subtree_com
+            )
+            d = d.replace(
+                ctrl=ctrl.astype(dtype),
+                xfrc_applied=d.xfrc_applied.at[:, 1].set(xfrc.astype(dtype)),
+            )
             d = jax.vmap(lambda dd: mjx.step(mx, dd))(d)
             return cr, d
 
-        _, _, _, tr = tick_b(cr, d.qpos, d.qvel, plans, push)
+        _, _, _, tr = tick_b(cr, d.qpos, d.qvel, plans, push, d.xipos, d.cvel, d.subtree_com)
         cr, d = jax.lax.fori_loop(0, every, one, (cr, d))
         return (cr, d), tr
 
@@ -308,19 +421,31 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
     compiled = run.lower(carry, data).compile()
     t_compile = time.perf_counter() - t0
     if progress:
-        print(f"  compiled in {t_compile:.1f} s; simulating {B} worlds x {blocks * every} steps", flush=True)
+        print(
+            f"  compiled in {t_compile:.1f} s; simulating {B} worlds x {blocks * every} steps",
+            flush=True,
+        )
     t0 = time.perf_counter()
-    cr, d, trs = compiled(carry, data)
+    cr, _d, trs = compiled(carry, data)
     jax.block_until_ready(trs)
     t_run = time.perf_counter() - t0
-    timing = dict(backend="mjx", compile_s=t_compile, run_s=t_run, env_steps=blocks * every * B)
+    timing = {
+        "backend": "mjx",
+        "compile_s": t_compile,
+        "run_s": t_run,
+        "env_steps": blocks * every * B,
+    }
     return _finish(plans, cr, np.swapaxes(np.asarray(trs), 0, 1), timing)
 
 
 def tracking_metrics(res: TrialResult) -> dict:
     """Fall rate and RMSEs over the contacts reached by trials that did not fall."""
     ok = ~res.fell
-    out = dict(trials=int(res.fell.shape[0]), falls=int(res.fell.sum()), fall_rate=float(res.fell.mean()))
+    out = {
+        "trials": int(res.fell.shape[0]),
+        "falls": int(res.fell.sum()),
+        "fall_rate": float(res.fell.mean()),
+    }
     if ok.any():
         a, p = res.actual[ok], res.plans[ok]
         valid = np.isfinite(a).all(-1)
@@ -333,7 +458,11 @@ def tracking_metrics(res: TrialResult) -> dict:
             velocity_rmse_mps=float(np.sqrt(np.mean(dv**2))),
         )
     else:
-        out.update(position_rmse_m=float("nan"), heading_rmse_deg=float("nan"), velocity_rmse_mps=float("nan"))
+        out.update(
+            position_rmse_m=float("nan"),
+            heading_rmse_deg=float("nan"),
+            velocity_rmse_mps=float("nan"),
+        )
     return out
 
 
@@ -351,7 +480,7 @@ def run_standing(sim: Sim, seconds: float = 10.0, push: tuple = (0.0, 0.0, 0.0, 
     f = jax.jit(lambda c, qp, qv: control(sim.setup, sim.cfg, c, qp, qv, cmd, m.opt.timestep))
     com0 = d.subtree_com[1].copy()
     zmin, tilt_max, fell = np.inf, 0.0, False
-    for i in range(int(round(seconds / m.opt.timestep))):
+    for i in range(round(seconds / m.opt.timestep)):
         u, cs = f(cs, np.asarray(d.qpos, np.float32), np.asarray(d.qvel, np.float32))
         d.ctrl[:] = np.asarray(u)
         on = push[0] <= d.time < push[0] + push[1]
@@ -362,5 +491,11 @@ def run_standing(sim: Sim, seconds: float = 10.0, push: tuple = (0.0, 0.0, 0.0, 
         if d.qpos[2] < 0.6 or not np.all(np.isfinite(d.qpos)):
             fell = True
             break
-    return dict(seconds=float(d.time), fell=fell, min_pelvis_height=float(zmin), max_tilt_rad=tilt_max,
-                com_drift_m=float(np.linalg.norm(d.subtree_com[1][:2] - com0[:2])), recompiles=f._cache_size())
+    return {
+        "seconds": float(d.time),
+        "fell": fell,
+        "min_pelvis_height": float(zmin),
+        "max_tilt_rad": tilt_max,
+        "com_drift_m": float(np.linalg.norm(d.subtree_com[1][:2] - com0[:2])),
+        "recompiles": f._cache_size(),
+    }

@@ -14,6 +14,7 @@ COMMAND_MODULES = [
     "zonojax._cli_demo",
     "zonojax._cli_data",
     "zonojax._cli_nets",
+    "zonojax._cli_fullorder",
 ]
 
 

@@ -1,0 +1,165 @@
+"""Per-trial metrics of a closed-loop trial and their aggregates (paper §V-E, Fig. results).
+
+All per-trial metrics are computed from the recorded :class:`Trajectory` alone (so they can
+be recomputed from a saved ``.npz``), in JAX, ``vmap``-able over trials.
+
+Definitions (``T`` steps, states ``0..T``; ``k`` = the step at which the robot first is within
+``goal_tolerance`` of the goal, or ``T`` if it never is; the trial ends at ``k``: the robot
+stops there and nothing after it is counted):
+
+* ``success``: the robot is within ``goal_tolerance`` of the goal at some state ``1..T``.
+* ``steps_to_goal``: ``k`` for a success, ``-1`` otherwise.
+* ``mean_velocity``: mean LIP sagittal speed ``v`` of states ``1..k`` (before the goal; the
+  paper collects velocity before reaching the goal "to avoid collecting a stop velocity").
+* ``min_distance``: smallest robot-to-pedestrian centre distance over states ``0..k`` and all
+  pedestrians that exist (observed or not); ``inf`` without pedestrians.
+* ``collision_steps``: states ``0..k`` with some pedestrian closer than ``safety_distance``;
+  ``collision`` = at least one.
+* ``path_length``: sum of the robot's step lengths over steps ``1..k``.
+* ``status_counts``: planner status codes over the steps it planned (``1..k``).
+* ``mean_iterations``, ``max_violation``: planner statistics over the same steps.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+N_STATUS = 8
+
+
+class Trajectory(NamedTuple):
+    """One trial's record (leading axes ``(B,)`` for a batch).
+
+    Attributes:
+      robot: ``(T + 1, 4)`` LIP states, the initial one first.
+      u: ``(T, 2)`` inputs applied (zero after the goal).
+      ped_positions: ``(T + 1, P, 2)`` pedestrian positions at the same instants.
+      ped_valid: ``(T + 1, P)`` bool, which slots hold a pedestrian.
+      observed: ``(T, P)`` bool, which pedestrians the planner was given at each step.
+      active: ``(T,)`` bool, the robot had not reached the goal before this step.
+      status: ``(T,)`` int32 planner status code.
+      iterations: ``(T,)`` int32 planner iterations.
+      violation: ``(T,)`` planner's max constraint violation (its own units).
+      cost: ``(T,)`` planner's objective value.
+      goal: ``(2,)``.
+    """
+
+    robot: jax.Array
+    u: jax.Array
+    ped_positions: jax.Array
+    ped_valid: jax.Array
+    observed: jax.Array
+    active: jax.Array
+    status: jax.Array
+    iterations: jax.Array
+    violation: jax.Array
+    cost: jax.Array
+    goal: jax.Array
+
+
+class TrialMetrics(NamedTuple):
+    success: jax.Array
+    steps_to_goal: jax.Array
+    mean_velocity: jax.Array
+    min_distance: jax.Array
+    collision: jax.Array
+    collision_steps: jax.Array
+    path_length: jax.Array
+    status_counts: jax.Array
+    mean_iterations: jax.Array
+    max_violation: jax.Array
+
+
+def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
+                  safety_distance: float = 0.5) -> TrialMetrics:
+    """Metrics of one trial (see the module docstring); ``jax.vmap`` for a batch."""
+    n_t = traj.u.shape[0]
+    pos = traj.robot[:, :2]
+    at_goal = jnp.linalg.norm(pos - traj.goal, axis=-1) <= goal_tolerance  # (T+1,)
+    at_goal = at_goal.at[0].set(False)
+    success = jnp.any(at_goal)
+    k = jnp.where(success, jnp.argmax(at_goal), n_t)
+    t = jnp.arange(n_t + 1)
+    in_trial = t <= k  # states 0..k
+    stepped = (t >= 1) & in_trial  # states 1..k, i.e. steps 1..k
+    dist = jnp.linalg.norm(traj.ped_positions - pos[:, None, :], axis=-1)  # (T+1, P)
+    dist = jnp.where(traj.ped_valid & in_trial[:, None], dist, jnp.inf)
+    min_distance = jnp.min(dist, initial=jnp.inf)
+    coll = jnp.any(dist < safety_distance, axis=-1)
+    collision_steps = jnp.sum(coll)
+    n_stepped = jnp.maximum(jnp.sum(stepped), 1)
+    mean_velocity = jnp.sum(jnp.where(stepped, traj.robot[:, 2], 0.0)) / n_stepped
+    seg = jnp.linalg.norm(pos[1:] - pos[:-1], axis=-1)
+    path_length = jnp.sum(jnp.where(stepped[1:], seg, 0.0))
+    planned = stepped[1:]  # step i (0-based) produced state i + 1
+    status = jnp.clip(traj.status, 0, N_STATUS - 1)
+    status_counts = jnp.sum(
+        (status[:, None] == jnp.arange(N_STATUS)[None, :]) & planned[:, None], axis=0)
+    n_planned = jnp.maximum(jnp.sum(planned), 1)
+    mean_iterations = jnp.sum(jnp.where(planned, traj.iterations, 0)) / n_planned
+    max_violation = jnp.max(jnp.where(planned, traj.violation, -jnp.inf), initial=-jnp.inf)
+    max_violation = jnp.maximum(max_violation, 0.0)
+    return TrialMetrics(
+        success=success,
+        steps_to_goal=jnp.where(success, k, -1).astype(jnp.int32),
+        mean_velocity=mean_velocity,
+        min_distance=min_distance,
+        collision=collision_steps > 0,
+        collision_steps=collision_steps.astype(jnp.int32),
+        path_length=path_length,
+        status_counts=status_counts.astype(jnp.int32),
+        mean_iterations=mean_iterations,
+        max_violation=max_violation,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("goal_tolerance", "safety_distance"))
+def batch_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
+                  safety_distance: float = 0.5) -> TrialMetrics:
+    """:func:`trial_metrics` over a leading trial axis, jitted."""
+    return jax.vmap(lambda tr: trial_metrics(tr, goal_tolerance, safety_distance))(traj)
+
+
+def _quartiles(x) -> dict:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"median": None, "q25": None, "q75": None, "mean": None, "n": 0}
+    q25, med, q75 = np.percentile(x, [25, 50, 75])
+    return {"median": float(med), "q25": float(q25), "q75": float(q75),
+            "mean": float(x.mean()), "n": int(x.size)}
+
+
+def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
+    """Aggregate per-trial metrics (numpy/JAX arrays with a leading trial axis).
+
+    ``solve_time_s``: optional ``(B,)`` per-trial median solve time (s); the frequency is its
+    reciprocal. Medians and quartiles skip non-finite values (``steps_to_goal`` is taken over
+    the successful trials only; ``min_distance`` over trials with pedestrians).
+    """
+    m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    n = int(m["success"].shape[0])
+    steps = np.where(m["success"], m["steps_to_goal"], np.nan).astype(float)
+    out = {
+        "trials": n,
+        "success_rate": float(np.mean(m["success"])) if n else None,
+        "collision_rate": float(np.mean(m["collision"])) if n else None,
+        "collision_steps_total": int(np.sum(m["collision_steps"])),
+        "steps_to_goal": _quartiles(steps),
+        "mean_velocity": _quartiles(m["mean_velocity"]),
+        "min_distance": _quartiles(m["min_distance"]),
+        "path_length": _quartiles(m["path_length"]),
+        "mean_iterations": _quartiles(m["mean_iterations"]),
+        "max_violation": float(np.max(m["max_violation"])) if n else None,
+        "status_counts": [int(c) for c in np.sum(m["status_counts"], axis=0)],
+    }
+    if solve_time_s is not None:
+        st = np.asarray(solve_time_s, float)
+        out["solve_time_s"] = _quartiles(st)
+        out["solve_hz"] = _quartiles(1.0 / st[np.isfinite(st) & (st > 0)])
+    return out

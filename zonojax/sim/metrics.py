@@ -1,0 +1,13 @@
+"""Closed-loop trial metrics and aggregates; see :mod:`zonojax.sim._metrics`."""
+
+from zonojax.sim._metrics import (
+    N_STATUS,
+    TrialMetrics,
+    Trajectory,
+    batch_metrics,
+    summarize,
+    trial_metrics,
+)
+
+__all__ = ["N_STATUS", "TrialMetrics", "Trajectory", "batch_metrics", "summarize",
+           "trial_metrics"]

@@ -39,7 +39,9 @@ class EnvConfig:
     """The test environment (paper §V-C; defaults are the paper's where it gives them).
 
     Attributes:
-      n_pedestrians: crowd size ``P`` (static: one compile per size).
+      n_pedestrians: how many pedestrians walk in the arena.
+      max_pedestrians: crowd slots ``P`` (static shape; ``None`` = ``n_pedestrians``); slots
+        beyond ``n_pedestrians`` are masked, so several crowd sizes share one compile.
       arena_size: side of the square arena ``[0, arena_size]^2`` (m).
       goal: robot goal (m).
       start_x: robot start abscissa (m).
@@ -65,6 +67,7 @@ class EnvConfig:
     """
 
     n_pedestrians: int = 5
+    max_pedestrians: int | None = None
     arena_size: float = 14.0
     goal: tuple[float, float] = (10.0, 10.0)
     start_x: float = 0.0
@@ -85,6 +88,8 @@ class EnvConfig:
     def __post_init__(self):
         if self.n_pedestrians < 0:
             raise ValueError(f"n_pedestrians must be >= 0, got {self.n_pedestrians}")
+        if self.max_pedestrians is not None and self.max_pedestrians < self.n_pedestrians:
+            raise ValueError("max_pedestrians must be >= n_pedestrians")
         if self.n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {self.n_steps}")
         for name in ("arena_size", "sensing_radius", "goal_tolerance"):
@@ -98,6 +103,11 @@ class EnvConfig:
         lo, hi = self.ped_speed
         if not 0 <= lo <= hi:
             raise ValueError("EnvConfig.ped_speed must be (low, high) with 0 <= low <= high")
+
+    @property
+    def slots(self) -> int:
+        """Crowd slots ``P``."""
+        return self.n_pedestrians if self.max_pedestrians is None else self.max_pedestrians
 
     @property
     def dt(self) -> float:
@@ -138,7 +148,7 @@ def reset(config: EnvConfig, key: jax.Array) -> Scenario:
     robot = jnp.array([config.start_x, 0.0, config.start_speed, config.start_heading])
     robot = robot.at[1].set(y0)
     robot_history = jnp.broadcast_to(robot[:2], (OBS_LEN, 2))
-    p = config.n_pedestrians
+    p = config.slots
     # rejection sampling with a fixed number of tries: the first candidate that keeps the
     # clearance (the last one if none does; with 32 tries and a 1.5 m clearance in a
     # 14 x 14 m arena this never happens in practice)
@@ -164,7 +174,7 @@ def reset(config: EnvConfig, key: jax.Array) -> Scenario:
         ped_histories=hist,
         ped_velocities=vel,
         ped_goals=goals,
-        ped_mask=jnp.ones((p,), bool),
+        ped_mask=jnp.arange(p) < config.n_pedestrians,
     )
 
 

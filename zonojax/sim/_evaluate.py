@@ -183,6 +183,22 @@ class Result:
         return out
 
 
+_COMPILED: dict = {}
+_LAST_DEVICES = 0
+
+
+def compile_cache_size() -> int:
+    """How many closed-loop chunk executables :func:`run_trials` has compiled so far (it
+    reuses one for every call with the same environment dynamics, crowd model, planner,
+    shapes and devices)."""
+    return len(_COMPILED)
+
+
+def last_sharding_devices() -> int:
+    """Number of devices the last :func:`run_trials` batch was actually spread over."""
+    return _LAST_DEVICES
+
+
 def _divisor_chunk(n_steps: int, chunk: int) -> int:
     chunk = max(1, min(chunk, n_steps))
     for c in range(chunk, 0, -1):
@@ -250,12 +266,23 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
         crowd_params = jax.device_put(crowd_params, repl)
         p_axis = None
     c = _divisor_chunk(env.n_steps, chunk)
-    fn = jax.vmap(
-        lambda s, cp: _scan_chunk(env, crowd_model, planner, c, record_observations, s, cp),
-        in_axes=(0, p_axis))
-    t0 = time.perf_counter()
-    compiled = jax.jit(fn, out_shardings=shard).lower(state, crowd_params).compile()
-    compile_s = time.perf_counter() - t0
+    loop_env = dataclasses.replace(env, n_pedestrians=0, max_pedestrians=None, n_steps=1)
+    spec = jax.tree.map(lambda x: (x.shape, str(x.dtype)), (state, crowd_params))
+    cache_key = (loop_env, crowd_model.name, crowd_model.step, crowd_model.batched_params,
+                 crowd_model.wrap, planner, c, bool(record_observations),
+                 tuple(str(d) for d in devices), jax.tree.structure((state, crowd_params)),
+                 str(spec))
+    compiled = _COMPILED.get(cache_key)
+    compile_s = 0.0
+    if compiled is None:
+        fn = jax.vmap(
+            lambda s, cp: _scan_chunk(loop_env, crowd_model, planner, c, record_observations,
+                                      s, cp),
+            in_axes=(0, p_axis))
+        t0 = time.perf_counter()
+        compiled = jax.jit(fn, out_shardings=shard).lower(state, crowd_params).compile()
+        compile_s = time.perf_counter() - t0
+        _COMPILED[cache_key] = compiled
     recs = []
     t0 = time.perf_counter()
     n_chunks = env.n_steps // c
@@ -269,6 +296,8 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
                    f"devices {n_dev}  {el:6.1f} s")
             print(msg, end="" if i + 1 < n_chunks else "\n", file=sys.stderr, flush=True)
     run_s = time.perf_counter() - t0
+    global _LAST_DEVICES
+    _LAST_DEVICES = len(state.robot.sharding.device_set)
     rec = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1)[:n_trials], *recs)
     s0 = jax.device_get(init(scenarios, crowds, keys))
     traj = Trajectory(

@@ -1,0 +1,198 @@
+"""Batched closed loop (zonojax.sim.evaluate) and its metrics (zonojax.sim.metrics)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import lip
+from zonojax.sim import crowds
+from zonojax.sim import env as E
+from zonojax.sim import evaluate as V
+from zonojax.sim import metrics as M
+
+
+def _social_force_crowd():
+    return V.CrowdModel("social_force", crowds.default_params("social_force"),
+                        crowds.get_model("social_force").step)
+
+
+PLANNER = V.social_force_robot()
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    cfg = E.EnvConfig(n_pedestrians=6, n_steps=12, goal=(3.0, 6.0), start_y=(4.0, 8.0))
+    r = V.run_trials(cfg, _social_force_crowd(), PLANNER, jax.random.PRNGKey(0),
+                     5, chunk=4, progress=False, record_observations=True)
+    return cfg, r
+
+
+def _python_metrics(traj, i, tol, d):
+    """Plain-Python loops over the recorded trajectory of trial ``i``."""
+    robot = np.asarray(traj.robot[i], float)
+    peds = np.asarray(traj.ped_positions[i], float)
+    valid = np.asarray(traj.ped_valid[i])
+    goal = np.asarray(traj.goal[i], float)
+    n_t = robot.shape[0] - 1
+    k = None
+    for t in range(1, n_t + 1):
+        if math.hypot(*(robot[t, :2] - goal)) <= tol:
+            k = t
+            break
+    success = k is not None
+    end = k if success else n_t
+    min_d, coll = math.inf, 0
+    for t in range(end + 1):
+        hit = False
+        for j in range(peds.shape[1]):
+            if valid[t, j]:
+                dd = math.hypot(*(robot[t, :2] - peds[t, j]))
+                min_d = min(min_d, dd)
+                hit = hit or dd < d
+        coll += hit
+    vel = [robot[t, 2] for t in range(1, end + 1)]
+    path = sum(math.hypot(*(robot[t, :2] - robot[t - 1, :2])) for t in range(1, end + 1))
+    status = np.asarray(traj.status[i])
+    counts = [0] * M.N_STATUS
+    for t in range(end):
+        counts[int(status[t])] += 1
+    return dict(success=success, steps_to_goal=k if success else -1,
+                mean_velocity=sum(vel) / len(vel), min_distance=min_d,
+                collision=coll > 0, collision_steps=coll, path_length=path,
+                status_counts=counts)
+
+
+def test_metrics_agree_with_python_recomputation(short_run):
+    cfg, r = short_run
+    traj, m = r.trajectory, r.metrics
+    assert traj.robot.shape == (5, 13, 4) and traj.ped_positions.shape == (5, 13, 6, 2)
+    for i in range(5):
+        ref = _python_metrics(traj, i, cfg.goal_tolerance, cfg.safety_distance)
+        assert bool(m.success[i]) == ref["success"]
+        assert int(m.steps_to_goal[i]) == ref["steps_to_goal"]
+        assert np.isclose(m.mean_velocity[i], ref["mean_velocity"], atol=1e-5)
+        assert np.isclose(m.min_distance[i], ref["min_distance"], atol=1e-5)
+        assert bool(m.collision[i]) == ref["collision"]
+        assert int(m.collision_steps[i]) == ref["collision_steps"]
+        assert np.isclose(m.path_length[i], ref["path_length"], atol=1e-4)
+        assert list(np.asarray(m.status_counts[i])) == ref["status_counts"]
+    # some trials reach this near goal, so the "before the goal" cut is exercised
+    assert np.any(m.success)
+
+
+def test_metrics_on_hand_made_trajectory():
+    # robot walks along x at 1 m per step towards (5, 0); one pedestrian 0.3 m to the side of
+    # state 2, another appears later but only after the goal (must not count)
+    t = 8
+    robot = np.zeros((t + 1, 4))
+    robot[:, 0] = np.minimum(np.arange(t + 1), 4.2)
+    robot[:, 2] = 0.7
+    peds = np.full((t + 1, 2, 2), 50.0)
+    peds[2, 0] = [2.0, 0.3]
+    peds[7, 1] = [4.2, 0.1]
+    valid = np.ones((t + 1, 2), bool)
+    traj = M.Trajectory(robot=robot, u=np.zeros((t, 2)), ped_positions=peds, ped_valid=valid,
+                        observed=np.zeros((t, 2), bool), active=np.ones(t, bool),
+                        status=np.zeros(t, np.int32), iterations=np.ones(t, np.int32),
+                        violation=np.zeros(t), cost=np.zeros(t), goal=np.array([5.0, 0.0]))
+    m = M.trial_metrics(jax.tree.map(jnp.asarray, traj))
+    assert bool(m.success) and int(m.steps_to_goal) == 4  # x = 4 is within 1 m of 5
+    assert np.isclose(m.min_distance, 0.3) and int(m.collision_steps) == 1
+    assert np.isclose(m.path_length, 4.0) and np.isclose(m.mean_velocity, 0.7)
+    s = M.summarize(jax.tree.map(lambda x: x[None], m), solve_time_s=np.array([0.01]))
+    assert s["success_rate"] == 1.0 and s["collision_rate"] == 1.0
+    assert np.isclose(s["solve_hz"]["median"], 100.0)
+    json.dumps(s)
+
+
+def test_trajectory_is_lip_consistent_and_warm_start_recorded(short_run):
+    cfg, r = short_run
+    traj = r.trajectory
+    for i in range(5):
+        for t in range(cfg.n_steps):
+            if traj.active[i, t]:
+                nxt = lip.step(cfg.lip, jnp.asarray(traj.robot[i, t]), jnp.asarray(traj.u[i, t]))
+                assert np.allclose(nxt, traj.robot[i, t + 1], atol=1e-5)
+            else:  # after the goal the robot stays put
+                assert np.allclose(traj.robot[i, t + 1], traj.robot[i, t])
+    # the planner saw the state it acted from
+    assert np.allclose(r.observations.robot, traj.robot[:, :-1])
+    # observed = inside the sensing radius at the step's start
+    d = np.linalg.norm(traj.ped_positions[:, :-1] - traj.robot[:, :-1, None, :2], axis=-1)
+    assert np.array_equal(traj.observed, (d <= cfg.sensing_radius) & traj.ped_valid[:, :-1])
+
+
+def test_no_pedestrians_reaches_goal():
+    cfg = E.EnvConfig(n_pedestrians=0, n_steps=60)
+    for planner in (V.social_force_robot(), V.goal_tracker()):
+        r = V.run_trials(cfg, _social_force_crowd(), planner, jax.random.PRNGKey(1), 3,
+                         progress=False)
+        assert np.all(r.metrics.success), planner.name
+        assert np.all(np.isinf(r.metrics.min_distance))
+        assert np.all(r.metrics.steps_to_goal > 0)
+
+
+def test_second_run_does_not_recompile(short_run):
+    cfg, _ = short_run
+    crowd, planner = _social_force_crowd(), PLANNER
+    n = V.compile_cache_size()
+    # same shapes and settings as the fixture's run, new random trials: reuses its executable
+    r = V.run_trials(cfg, crowd, planner, jax.random.PRNGKey(6), 5, chunk=4, progress=False,
+                     record_observations=True)
+    assert V.compile_cache_size() == n and r.compile_s == 0.0
+
+
+def test_npz_roundtrip(tmp_path, short_run):
+    _, r = short_run
+    p = tmp_path / "t.npz"
+    V.save_npz(p, r)
+    tr = V.load_trajectory(p)
+    for a, b in zip(tr, r.trajectory):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_time_planner_on_recorded_observations(short_run):
+    _, r = short_run
+    times, compile_s = V.time_planner(V.social_force_robot(), r.observations, r.carries,
+                                      trials=[0, 1], steps=[0, 3])
+    assert times.shape == (2, 2) and np.all(times > 0) and compile_s > 0
+
+
+SHARD_SCRIPT = textwrap.dedent("""
+    import jax, numpy as np
+    from zonojax.sim import crowds, env as E, evaluate as V
+    assert len(jax.devices()) == 2, jax.devices()
+    cfg = E.EnvConfig(n_pedestrians=5, n_steps=8)
+    crowd = V.CrowdModel("social_force", crowds.default_params("social_force"),
+                         crowds.get_model("social_force").step)
+    pl = V.social_force_robot()
+    a = V.run_trials(cfg, crowd, pl, jax.random.PRNGKey(2), 5, chunk=4, progress=False)
+    n_sharded = V.last_sharding_devices()
+    b = V.run_trials(cfg, crowd, pl, jax.random.PRNGKey(2), 5, chunk=4, progress=False,
+                     devices=jax.devices()[:1])
+    assert a.n_devices == 2 and b.n_devices == 1
+    for x, y in zip(a.trajectory, b.trajectory):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
+    for x, y in zip(a.metrics, b.metrics):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
+    print("SHARDED_OK", n_sharded)
+""")
+
+
+def test_sharded_equals_unsharded():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    out = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "SHARDED_OK 2" in out.stdout

@@ -1,0 +1,1 @@
+"""Closed-loop simulation: crowd models (``zonojax.sim.crowds``), environment and evaluation."""

@@ -1,0 +1,70 @@
+"""Crowd models by name, and one ``step`` that dispatches on the parameters' type."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+from zonojax.sim.crowds import _replay, _simple
+
+
+class CrowdModel(NamedTuple):
+    """A crowd model: ``step(params, state, robot_history (8, 2), key) -> state``."""
+
+    name: str
+    params_type: type
+    step: Callable
+    reactive: bool
+
+
+_MODELS: dict[str, CrowdModel] = {}
+
+
+def register_model(model: CrowdModel) -> None:
+    _MODELS[model.name] = model
+
+
+register_model(CrowdModel("constant_velocity", _simple.ConstantVelocityParams,
+                          _simple.constant_velocity_step, False))
+register_model(CrowdModel("social_force", _simple.SocialForceParams,
+                          _simple.social_force_step, True))
+register_model(CrowdModel("replay", _replay.ReplayParams, _replay.replay_step, False))
+
+
+def model_names() -> tuple[str, ...]:
+    return tuple(_MODELS)
+
+
+def get_model(name: str) -> CrowdModel:
+    """The model called ``name`` (one of :func:`model_names`)."""
+    try:
+        return _MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown crowd model {name!r}; expected one of {model_names()}")
+
+
+def default_params(name: str, **kwargs) -> Any:
+    """Default parameters of ``name``: ``constant_velocity`` and ``social_force`` take their
+    config fields as keyword arguments; ``sgan`` loads shipped weights
+    (``holdout="univ"``); ``replay`` needs a scene: use :func:`init_replay`."""
+    if name == "replay":
+        raise ValueError("replay parameters come from a scene: use init_replay(scene, start, "
+                         "horizon, max_agents)")
+    if name == "sgan":
+        from zonojax.sim.crowds._sgan import load_sgan
+        return load_sgan(**kwargs)
+    return get_model(name).params_type(**kwargs)
+
+
+def step(params, state, robot_history, key):
+    """One 0.4 s crowd step of whichever model ``params`` belong to (pure; jit/vmap it).
+
+    Args:
+      params: a model's parameters (e.g. ``default_params("social_force")``).
+      state: :class:`CrowdState` of one scene (``N`` slots).
+      robot_history: ``(8, 2)`` m, the robot's last 8 world positions, oldest first.
+      key: a PRNG key (used by stochastic models).
+    """
+    for m in _MODELS.values():
+        if isinstance(params, m.params_type):
+            return m.step(params, state, robot_history, key)
+    raise TypeError(f"no crowd model takes parameters of type {type(params).__name__}")

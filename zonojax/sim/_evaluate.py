@@ -211,7 +211,7 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
                n_trials: int | None = None, *, scenarios: Scenario | None = None,
                crowds=None, crowd_params=None, chunk: int = 10, devices=None,
                progress: bool | str = True, record_observations: bool = False,
-               label: str = "") -> Result:
+               label: str = "", budgets=None, stop_when_done: bool = False) -> Result:
     """Run a batch of closed-loop trials.
 
     Either ``key`` and ``n_trials`` (random resets from :func:`zonojax.sim.env.reset`, trial
@@ -224,6 +224,10 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
     share of the trials, nothing is communicated between them. The ``env.n_steps`` steps run
     as chunks of ``chunk`` steps (one compiled ``lax.scan`` each; a progress line after every
     chunk).
+
+    ``budgets``: optional ``(B,)`` per-trial step budgets for the metrics (replay);
+    ``stop_when_done``: stop after the first chunk at whose end every robot has arrived (the
+    recorded trajectories are then shorter than ``env.n_steps``).
 
     Returns a :class:`Result` with the trajectories, per-trial metrics, compile time and the
     run time (wall clock, compile excluded).
@@ -295,6 +299,10 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
             msg = (f"\r{label}step {(i + 1) * c:4d}/{env.n_steps}  trials {n_trials}  "
                    f"devices {n_dev}  {el:6.1f} s")
             print(msg, end="" if i + 1 < n_chunks else "\n", file=sys.stderr, flush=True)
+        if stop_when_done and i + 1 < n_chunks and bool(np.all(jax.device_get(state.done))):
+            if progress:
+                print(f"  (all arrived after {(i + 1) * c} steps)", file=sys.stderr)
+            break
     run_s = time.perf_counter() - t0
     global _LAST_DEVICES
     _LAST_DEVICES = len(state.robot.sharding.device_set)
@@ -314,8 +322,9 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
         cost=rec.info.cost,
         goal=np.asarray(s0.goal),
     )
-    metrics = jax.device_get(batch_metrics(jax.tree.map(jnp.asarray, traj), env.goal_tolerance,
-                                           env.safety_distance))
+    metrics = jax.device_get(batch_metrics(
+        jax.tree.map(jnp.asarray, traj), env.goal_tolerance, env.safety_distance,
+        None if budgets is None else jnp.asarray(budgets)))
     return Result(traj, metrics, rec.obs, rec.carry, compile_s, run_s, n_dev)
 
 

@@ -76,15 +76,20 @@ class TrialMetrics(NamedTuple):
 
 
 def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
-                  safety_distance: float = 0.5) -> TrialMetrics:
-    """Metrics of one trial (see the module docstring); ``jax.vmap`` for a batch."""
+                  safety_distance: float = 0.5, budget=None) -> TrialMetrics:
+    """Metrics of one trial (see the module docstring); ``jax.vmap`` for a batch.
+
+    ``budget``: optional step budget ``<= T`` of this trial (replay trials have their own);
+    the trial is judged on states ``0..budget`` only, as if it had ``budget`` steps.
+    """
     n_t = traj.u.shape[0]
+    budget = n_t if budget is None else jnp.minimum(budget, n_t)
     pos = traj.robot[:, :2]
-    at_goal = jnp.linalg.norm(pos - traj.goal, axis=-1) <= goal_tolerance  # (T+1,)
-    at_goal = at_goal.at[0].set(False)
-    success = jnp.any(at_goal)
-    k = jnp.where(success, jnp.argmax(at_goal), n_t)
     t = jnp.arange(n_t + 1)
+    at_goal = jnp.linalg.norm(pos - traj.goal, axis=-1) <= goal_tolerance  # (T+1,)
+    at_goal = at_goal & (t >= 1) & (t <= budget)
+    success = jnp.any(at_goal)
+    k = jnp.where(success, jnp.argmax(at_goal), budget)
     in_trial = t <= k  # states 0..k
     stepped = (t >= 1) & in_trial  # states 1..k, i.e. steps 1..k
     dist = jnp.linalg.norm(traj.ped_positions - pos[:, None, :], axis=-1)  # (T+1, P)
@@ -120,9 +125,13 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
 
 @functools.partial(jax.jit, static_argnames=("goal_tolerance", "safety_distance"))
 def batch_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
-                  safety_distance: float = 0.5) -> TrialMetrics:
-    """:func:`trial_metrics` over a leading trial axis, jitted."""
-    return jax.vmap(lambda tr: trial_metrics(tr, goal_tolerance, safety_distance))(traj)
+                  safety_distance: float = 0.5, budgets=None) -> TrialMetrics:
+    """:func:`trial_metrics` over a leading trial axis (``budgets``: optional ``(B,)``),
+    jitted."""
+    if budgets is None:
+        return jax.vmap(lambda tr: trial_metrics(tr, goal_tolerance, safety_distance))(traj)
+    return jax.vmap(lambda tr, b: trial_metrics(tr, goal_tolerance, safety_distance, b))(
+        traj, budgets)
 
 
 def _quartiles(x) -> dict:

@@ -242,9 +242,9 @@ def observe(config: EnvConfig, robot: jax.Array, robot_history: jax.Array, goal:
     dist = jnp.linalg.norm(ped_histories[:, -1] - robot[:2], axis=-1)
     sensed = ped_mask & (dist <= config.sensing_radius)
     k = p if capacity is None else int(capacity)
-    if k == 0:
-        return Observation(robot, robot_history, goal, jnp.zeros((0, OBS_LEN, 2), robot.dtype),
-                           jnp.zeros((0,), bool), jnp.zeros((0,), jnp.int32))
+    if k == 0 or p == 0:  # nobody to observe: all slots empty
+        return Observation(robot, robot_history, goal, jnp.zeros((k, OBS_LEN, 2), robot.dtype),
+                           jnp.zeros((k,), bool), jnp.zeros((k,), jnp.int32))
     if k >= p:
         pad = k - p
         idx = jnp.concatenate([jnp.arange(p), jnp.zeros((pad,), int)]).astype(jnp.int32)

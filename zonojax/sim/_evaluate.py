@@ -70,10 +70,14 @@ def plan_info(status=0, iterations=0, violation=0.0, cost=0.0) -> PlanInfo:
 
 
 class Planner(NamedTuple):
+    """A closed-loop planner (see the module docstring). ``draw(carry, obs, key)``, if
+    given, returns ``(ego_zonotopes, ped_zonotopes, planned_states)`` for figures."""
+
     name: str
     capacity: int | None
     init: Callable[[Observation], Any]
     plan: Callable[[Any, Observation, jax.Array], tuple[jax.Array, Any, PlanInfo]]
+    draw: Callable | None = None
 
 
 class CrowdModel(NamedTuple):

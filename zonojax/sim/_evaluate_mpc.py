@@ -1,0 +1,186 @@
+"""MPC planners for the closed loop: ESN-MPC and its two baselines, as
+:class:`zonojax.sim.evaluate.Planner` objects.
+
+* ``esn_mpc``: the paper's planner, :func:`zonojax.mpc.solve` warm-started from its own
+  previous solution shifted by one step (:func:`zonojax.mpc.shift_warm_start`).
+* ``esn_mpc_decoupled``: the same problem and solver *without the PPN<->ego coupling*: the
+  networks get a fixed next displacement instead of the MPC's own first step, namely the
+  displacement of the warm start's first input (the step the robot would take by following
+  its previous plan). It is built by folding that fixed displacement into the first layer of
+  both networks' ``E_nxt`` encoders (kernel set to zero, bias ``b + dp K``), so the
+  zonotopes are exactly the networks' outputs at that ``dp`` and constant during the solve.
+* ``lip_mpc_cv``: LIP-MPC with constant-velocity disc predictions and no ESN: the same
+  horizon, LIP model, input/velocity bounds and terminal cost; each observed pedestrian is
+  predicted to keep its last velocity, and the robot's position after step ``q+1`` must stay
+  ``radius`` (0.65 m = d + the robot body's 0.15 m half width) from that prediction; no
+  social (ESN) zonotope. Solved by our own small penalty method (below) - the zonotope
+  solver has no disc constraints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+
+from zonojax.models import LATENT_DIM
+from zonojax.sim._evaluate import Planner, plan_info
+
+
+def _freeze_enxt(params, dp):
+    """Network parameters whose ``E_nxt`` ignores its input and returns ``E_nxt(dp)``."""
+    p = dict(params["params"])
+    enc = dict(p["E_nxt"])
+    d0 = enc["dense_0"]
+    enc["dense_0"] = {"kernel": jnp.zeros_like(d0["kernel"]),
+                      "bias": d0["bias"] + dp @ d0["kernel"]}
+    p["E_nxt"] = enc
+    return {"params": p}
+
+
+def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bool = True,
+            name: str | None = None) -> Planner:
+    """ESN-MPC (``coupled``) or its decoupled baseline as a closed-loop planner.
+
+    ``capacity``: the MPC's fixed maximum of pedestrians (the nearest sensed ones).
+    The planner's ``draw`` gives the solution's zonotopes (ego with body, pedestrians).
+    """
+    from zonojax import mpc
+
+    config = mpc.MPCConfig() if config is None else config
+
+    def problem(obs, ppn, esn):
+        dt = obs.robot.dtype
+        k = obs.ped_histories.shape[0]
+        return mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn, esn,
+                              jnp.zeros((k, LATENT_DIM), dt), jnp.zeros((LATENT_DIM,), dt))
+
+    def nets(carry, obs):
+        if coupled:
+            return ppn_params, esn_params
+        dp = mpc.first_displacement(config.lip, obs.robot, carry.u[0, 0])
+        return _freeze_enxt(ppn_params, dp), _freeze_enxt(esn_params, dp)
+
+    def init(obs):
+        sol = mpc.solve(problem(obs, ppn_params, esn_params), config)
+        return mpc.WarmStart(sol.u, sol.multipliers)
+
+    def solve(carry, obs):
+        ppn, esn = nets(carry, obs)
+        return mpc.solve(problem(obs, ppn, esn), config, warm_start=carry)
+
+    def plan(carry, obs, key):
+        sol = solve(carry, obs)
+        info = plan_info(sol.status, sol.stats.iterations, sol.stats.max_violation,
+                         sol.stats.cost)
+        return sol.u[0], mpc.shift_warm_start(sol), info
+
+    def draw(carry, obs, key):
+        sol = solve(carry, obs)
+        return sol.ego_zonotopes, sol.ped_zonotopes, sol.x
+
+    default = "esn_mpc" if coupled else "esn_mpc_decoupled"
+    return Planner(name or default, capacity, init, plan, draw)
+
+
+@dataclasses.dataclass(frozen=True)
+class CVMPCConfig:
+    """LIP-MPC with constant-velocity disc predictions (the no-ESN baseline).
+
+    Cost and bounds as :class:`zonojax.mpc.MPCConfig` (W1 = 3, W2 = 1, N = 4). Solver: a
+    quadratic penalty ``rho * sum max(0, g)^2`` on the velocity bounds and the disc
+    constraints with ``rho`` in ``penalties``, ``newton_steps`` projected Newton steps per
+    penalty on the input box (Hessian by autodiff, Levenberg damping, the best of a few step
+    lengths and of a few normalised projected-gradient steps); fixed iteration count, warm start from the shifted previous plan.
+    """
+
+    horizon: int = 4
+    w_pos: float = 3.0
+    w_heading: float = 1.0
+    v_terminal: float = 0.0
+    radius: float = 0.65
+    penalties: tuple[float, ...] = (10.0, 100.0, 1e3, 1e4)
+    newton_steps: int = 8
+    damping: float = 1e-3
+    tol_feas: float = 1e-3
+    lip: object = None
+
+    def lip_params(self):
+        from zonojax.lip import LIPParams
+
+        return LIPParams() if self.lip is None else self.lip
+
+
+def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Planner:
+    from zonojax import lip as lipmod
+
+    lp = config.lip_params()
+    n = config.horizon
+    lo, hi = lp.u_lower, lp.u_upper
+
+    def terms(u, obs):
+        x0 = obs.robot
+        xs = lipmod.rollout(lp, x0, u)
+        d = obs.goal - x0[:2]
+        bearing = jnp.arctan2(d[1], d[0])
+        th_goal = x0[3] + jnp.arctan2(jnp.sin(bearing - x0[3]), jnp.cos(bearing - x0[3]))
+        xn = xs[-1]
+        cost = (config.w_pos * (jnp.sum((xn[:2] - obs.goal) ** 2)
+                                + (xn[2] - config.v_terminal) ** 2)
+                + config.w_heading * (xn[3] - th_goal) ** 2)
+        v = xs[1:, 2]
+        g_v = jnp.concatenate([v - lp.v_bounds[1], lp.v_bounds[0] - v])
+        cur = obs.ped_histories[:, -1]
+        vel = cur - obs.ped_histories[:, -2]  # per step
+        steps = jnp.arange(1, n + 1, dtype=cur.dtype)
+        pred = cur[:, None, :] + steps[None, :, None] * vel[:, None, :]  # (K, N, 2)
+        diff = xs[None, 1:, :2] - pred
+        dist = jnp.sqrt(jnp.sum(diff ** 2, axis=-1) + 1e-12)
+        g_p = jnp.where(obs.ped_mask[:, None], config.radius - dist, -1.0).ravel()
+        return cost, jnp.concatenate([g_v, g_p])
+
+    def merit(u, obs, rho):
+        cost, g = terms(u, obs)
+        return cost + rho * jnp.sum(jnp.maximum(g, 0.0) ** 2)
+
+    def solve(u0, obs):
+        def newton(u, rho):
+            f = lambda w: merit(w.reshape(n, 2), obs, rho)  # noqa: E731
+            w = u.ravel()
+            gr = jax.grad(f)(w)
+            h = jax.hessian(f)(w)
+            h = h + (config.damping * (1.0 + jnp.abs(jnp.diag(h)).max())) * jnp.eye(2 * n)
+            step = -jnp.linalg.solve(h, gr)
+            step = jnp.where(jnp.all(jnp.isfinite(step)), step, -gr)
+            e = -gr / (jnp.linalg.norm(gr) + 1e-12)
+            cands = jnp.stack([jnp.clip((w + a * step).reshape(n, 2), lo, hi)
+                               for a in (1.0, 0.5, 0.25, 0.1)]
+                              + [jnp.clip((w + a * e).reshape(n, 2), lo, hi)
+                                 for a in (0.2, 0.05, 0.01, 0.002)] + [u])
+            vals = jax.vmap(lambda c: merit(c, obs, rho))(cands)
+            vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
+            return cands[jnp.argmin(vals)]
+
+        u = jnp.clip(u0, lo, hi)
+        iters = 0
+        for rho in config.penalties:
+            u = jax.lax.fori_loop(0, config.newton_steps, lambda i, w: newton(w, rho), u)
+            iters += config.newton_steps
+        cost, g = terms(u, obs)
+        viol = jnp.maximum(jnp.max(g, initial=-jnp.inf), 0.0)
+        status = jnp.where(viol <= config.tol_feas, 0, 2)
+        return u, plan_info(status, iters, viol, cost)
+
+    def init(obs):
+        wt = lp.omega * lp.step_time
+        v = obs.robot[2]
+        uf = (math.cosh(wt) - 1.0) * v / (lp.omega * math.sinh(wt))
+        return jnp.broadcast_to(jnp.stack([uf, jnp.zeros_like(uf)]), (n, 2))
+
+    def plan(carry, obs, key):
+        u, info = solve(carry, obs)
+        return u[0], jnp.concatenate([u[1:], u[-1:]], axis=0), info
+
+    return Planner("lip_mpc_cv", capacity, init, plan, None)

@@ -161,9 +161,10 @@ def test_npz_roundtrip(tmp_path, short_run):
 
 def test_time_planner_on_recorded_observations(short_run):
     _, r = short_run
-    times, compile_s = V.time_planner(V.social_force_robot(), r.observations, r.carries,
-                                      trials=[0, 1], steps=[0, 3])
-    assert times.shape == (2, 2) and np.all(times > 0) and compile_s > 0
+    times, _ = V.time_planner(PLANNER, r.observations, r.carries, [(0, 0), (1, 3), (4, 2)])
+    assert times.shape == (3,) and np.all(times > 0)
+    med, all_t, _ = V.solve_times(PLANNER, r, per_trial=3)
+    assert med.shape == (5,) and np.all(med > 0) and all_t.size <= 15
 
 
 SHARD_SCRIPT = textwrap.dedent("""
@@ -196,3 +197,29 @@ def test_sharded_equals_unsharded():
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "SHARDED_OK 2" in out.stdout
+
+
+def test_navigate_cli_json_and_figures(tmp_path):
+    from zonojax.cli import main
+
+    js, out = tmp_path / "r.json", tmp_path / "figs"
+    rc = main(["navigate", "--planners", "social_force_robot", "--crowd", "constant_velocity",
+               "--pedestrians", "0", "3", "--trials", "2", "--steps", "10", "--chunk", "5",
+               "--timing-steps", "2", "--json", str(js), "--out", str(out), "--no-gif",
+               "--quiet"])
+    assert rc == 0
+    res = json.loads(js.read_text())["results"]
+    assert [(e["pedestrians"], e["crowd"]) for e in res] == [(0, "constant_velocity"),
+                                                            (3, "constant_velocity")]
+    for e in res:
+        for k in ("trials", "success_rate", "collision_rate", "min_distance_median",
+                  "steps_to_goal_median", "solve_hz_median"):
+            assert k in e
+        assert e["solve_hz_median"] > 0
+    assert (out / "results.png").stat().st_size > 0 and (out / "frames.png").stat().st_size > 0
+
+
+def test_navigate_cli_bad_input():
+    from zonojax.cli import main
+
+    assert main(["navigate", "--trials", "0"]) == 2

@@ -300,9 +300,13 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
         recs.append(rec)
         if progress:
             el = time.perf_counter() - t0
-            msg = (f"\r{label}step {(i + 1) * c:4d}/{env.n_steps}  trials {n_trials}  "
+            msg = (f"{label}step {(i + 1) * c:4d}/{env.n_steps}  trials {n_trials}  "
                    f"devices {n_dev}  {el:6.1f} s")
-            print(msg, end="" if i + 1 < n_chunks else "\n", file=sys.stderr, flush=True)
+            if sys.stderr.isatty():
+                print("\r" + msg, end="" if i + 1 < n_chunks else "\n", file=sys.stderr,
+                      flush=True)
+            elif (i + 1) % max(1, n_chunks // 4) == 0 or i + 1 == n_chunks:
+                print(msg, file=sys.stderr, flush=True)
         if stop_when_done and i + 1 < n_chunks and bool(np.all(jax.device_get(state.done))):
             if progress:
                 print(f"  (all arrived after {(i + 1) * c} steps)", file=sys.stderr)
@@ -332,40 +336,66 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
     return Result(traj, metrics, rec.obs, rec.carry, compile_s, run_s, n_dev)
 
 
-def time_planner(planner: Planner, observations, carries, trials=None, steps=None,
-                 key=None, repeats: int = 1) -> tuple[np.ndarray, float]:
+_TIMED: dict = {}
+
+
+def time_planner(planner: Planner, observations, carries, pairs, key=None,
+                 repeats: int = 1) -> tuple[np.ndarray, float]:
     """Wall time of single solves on recorded observations (see the module docstring).
 
     ``observations``/``carries``: ``(B, T, ...)`` records of :func:`run_trials` with
-    ``record_observations=True``. ``trials``/``steps``: which to time (default all).
-    Returns ``(times (len(trials), len(steps)) s, compile_s)``; each entry is the minimum over
-    ``repeats`` calls (1 by default).
+    ``record_observations=True``; ``pairs``: ``(M, 2)`` (trial, step) indices to time.
+    Returns ``(times (M,) s, compile_s)``; each time is the minimum over ``repeats`` calls.
+    The single-trial ``plan`` is compiled once per planner (``compile_s`` is 0 after that).
     """
     key = jax.random.PRNGKey(0) if key is None else key
-    b, t = np.asarray(observations.robot).shape[:2]
-    trials = np.arange(b) if trials is None else np.asarray(trials)
-    steps = np.arange(t) if steps is None else np.asarray(steps)
-    one = jax.jit(lambda c, o, k: planner.plan(c, o, k)[0])
+    pairs = np.asarray(pairs, int).reshape(-1, 2)
 
     def pick(tree, i, j):
         return jax.tree.map(lambda x: jnp.asarray(x[i, j]), tree)
 
-    t0 = time.perf_counter()
-    one.lower(pick(carries, 0, 0), pick(observations, 0, 0), key).compile()
-    jax.block_until_ready(one(pick(carries, 0, 0), pick(observations, 0, 0), key))
-    compile_s = time.perf_counter() - t0
-    out = np.zeros((len(trials), len(steps)))
-    for a, i in enumerate(trials):
-        for bb, j in enumerate(steps):
-            c, o = pick(carries, i, j), pick(observations, i, j)
-            jax.block_until_ready((c, o))
-            best = math.inf
-            for _ in range(repeats):
-                t1 = time.perf_counter()
-                jax.block_until_ready(one(c, o, key))
-                best = min(best, time.perf_counter() - t1)
-            out[a, bb] = best
+    compile_s = 0.0
+    if planner not in _TIMED:
+        one = jax.jit(lambda c, o, k: planner.plan(c, o, k)[0])
+        t0 = time.perf_counter()
+        jax.block_until_ready(one(pick(carries, 0, 0), pick(observations, 0, 0), key))
+        compile_s = time.perf_counter() - t0
+        _TIMED[planner] = one
+    one = _TIMED[planner]
+    out = np.zeros(len(pairs))
+    for a, (i, j) in enumerate(pairs):
+        c, o = pick(carries, i, j), pick(observations, i, j)
+        jax.block_until_ready((c, o))
+        best = math.inf
+        for _ in range(repeats):
+            t1 = time.perf_counter()
+            jax.block_until_ready(one(c, o, key))
+            best = min(best, time.perf_counter() - t1)
+        out[a] = best
     return out, compile_s
+
+
+def solve_times(planner: Planner, result: Result, per_trial: int = 10, repeats: int = 1,
+                key=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-trial median solve time from up to ``per_trial`` evenly spaced steps at which the
+    robot was still walking (:func:`time_planner`). Returns ``(median (B,), all times,
+    compile_s)``."""
+    active = np.asarray(result.trajectory.active)
+    pairs, owner = [], []
+    for i in range(active.shape[0]):
+        steps = np.flatnonzero(active[i])
+        if steps.size == 0:
+            continue
+        sel = np.unique(np.linspace(0, steps.size - 1, min(per_trial, steps.size)).round())
+        for j in steps[sel.astype(int)]:
+            pairs.append((i, j))
+            owner.append(i)
+    times, compile_s = time_planner(planner, result.observations, result.carries, pairs,
+                                    key=key, repeats=repeats)
+    owner = np.asarray(owner)
+    med = np.array([np.median(times[owner == i]) if np.any(owner == i) else np.nan
+                    for i in range(active.shape[0])])
+    return med, times, compile_s
 
 
 def save_npz(path, result: Result, **extra) -> None:

@@ -18,9 +18,11 @@ from zonojax.sim._evaluate import (
     reset_batch,
     run_trials,
     save_npz,
+    solve_times,
     time_planner,
     trial_keys,
 )
+from zonojax.sim._evaluate_mpc import CVMPCConfig, esn_mpc, lip_mpc_cv
 from zonojax.sim._evaluate_planners import (
     SocialForceRobotConfig,
     goal_tracker,
@@ -29,6 +31,7 @@ from zonojax.sim._evaluate_planners import (
 )
 
 __all__ = [
+    "CVMPCConfig",
     "CrowdModel",
     "LoopState",
     "PlanInfo",
@@ -38,9 +41,11 @@ __all__ = [
     "StepRecord",
     "compile_cache_size",
     "crowd_from_scenario",
+    "esn_mpc",
     "goal_tracker",
     "initial_state",
     "last_sharding_devices",
+    "lip_mpc_cv",
     "lip_track",
     "load_trajectory",
     "loop_step",
@@ -49,6 +54,7 @@ __all__ = [
     "run_trials",
     "save_npz",
     "social_force_robot",
+    "solve_times",
     "time_planner",
     "trial_keys",
 ]

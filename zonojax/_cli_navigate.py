@@ -1,0 +1,310 @@
+"""``zonojax navigate``: closed-loop social navigation trials, the paper's results table and
+figures, baselines, and real-crowd replay.
+
+With no arguments it runs the paper's protocol on the built-in environment (14 x 14 m,
+goal (10, 10), 10 trials each at 5 / 15 / 30 pedestrians, Social-GAN crowd) with the shipped
+weights and prints the results table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+
+PLANNERS = ("esn_mpc", "esn_mpc_decoupled", "lip_mpc_cv", "social_force_robot")
+BASELINES = ("lip_mpc_cv", "esn_mpc_decoupled", "social_force_robot")
+CROWDS = ("sgan", "social_force", "constant_velocity")
+HOLDOUTS = ("univ", "eth", "hotel", "zara1", "zara2")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "navigate",
+        help="closed-loop navigation trials (the paper's protocol by default)",
+        description="Closed-loop social navigation: random trials in the paper's 14 x 14 m "
+                    "arena (default: 10 trials at 5/15/30 pedestrians, SGAN crowd, ESN-MPC "
+                    "with shipped weights), or --replay on real ETH/UCY test scenes.")
+    p.add_argument("--pedestrians", type=int, nargs="+", default=[5, 15, 30])
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--crowd", nargs="+", default=["sgan"], choices=CROWDS)
+    p.add_argument("--planners", nargs="+", default=["esn_mpc"], choices=PLANNERS)
+    p.add_argument("--baselines", action="store_true",
+                   help="also run " + ", ".join(BASELINES))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=100, help="steps per trial (0.4 s each)")
+    p.add_argument("--holdout", default="univ", choices=HOLDOUTS,
+                   help="which shipped weights (trained without this scene)")
+    p.add_argument("--capacity", type=int, default=30,
+                   help="pedestrians the planner takes (nearest sensed first)")
+    p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
+    p.add_argument("--chunk", type=int, default=10, help="steps per compiled scan chunk")
+    p.add_argument("--timing-steps", type=int, default=10,
+                   help="solve-time samples per trial (0: skip timing)")
+    p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",
+                   help="real-crowd replay on these held-out test scenes instead "
+                        "('all' = the five; no value = univ)")
+    p.add_argument("--replay-limit", type=int, default=None,
+                   help="at most this many robot-replaced pedestrians per scene")
+    p.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
+    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--npz", default=None, help="save trajectories and per-step stats here "
+                                               "(one file; keys prefixed per run)")
+    p.add_argument("--out", default=None, help="write figures (results, frames, GIF) here")
+    p.add_argument("--no-gif", action="store_true", help="skip the GIF")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def make_planner(name: str, holdout: str = "univ", capacity: int = 30):
+    from zonojax.sim import evaluate as V
+
+    if name == "social_force_robot":
+        return V.social_force_robot(capacity=capacity)
+    if name == "lip_mpc_cv":
+        return V.lip_mpc_cv(capacity=capacity)
+    if name in ("esn_mpc", "esn_mpc_decoupled"):
+        from zonojax.models import load_pretrained
+
+        ppn = load_pretrained("ppn", holdout)
+        esn = load_pretrained("esn", holdout)
+        return V.esn_mpc(ppn, esn, capacity=capacity, coupled=name == "esn_mpc")
+    raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
+
+
+def make_crowd(name: str, holdout: str = "univ"):
+    from zonojax.sim import crowds
+    from zonojax.sim import evaluate as V
+
+    if name == "sgan":
+        params = crowds.default_params("sgan", holdout=holdout)
+    elif name in ("social_force", "constant_velocity"):
+        params = crowds.default_params(name)
+    else:
+        raise ValueError(f"unknown crowd {name!r}; expected one of {CROWDS}")
+    return V.CrowdModel(name, params, crowds.get_model(name).step)
+
+
+def _machine() -> dict:
+    import jax
+
+    d = jax.devices()
+    return {"platform": d[0].platform, "device": d[0].device_kind, "devices": len(d),
+            "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "jax": jax.__version__}
+
+
+def _fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def _row(e: dict) -> str:
+    return (f"{e['crowd']:17s} {e['planner']:19s} {e['pedestrians']:4d} {e['trials']:6d} "
+            f"{_fmt(100 * e['success_rate'], '7.0f')} {_fmt(100 * e['collision_rate'], '6.0f')} "
+            f"{_fmt(e['steps_to_goal_median'], '6.0f')} {_fmt(e['velocity_median'], '6.2f')} "
+            f"{_fmt(e['min_distance_median'], '7.2f')} {_fmt(e['solve_hz_median'], '8.0f')} "
+            f"{_fmt(e['wall_s'], '7.1f')}")
+
+
+HEADER = (f"{'crowd':17s} {'planner':19s} {'peds':>4s} {'trials':>6s} {'success%':>7s} "
+          f"{'coll%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} {'solve Hz':>8s} "
+          f"{'wall s':>7s}")
+
+
+def run(args) -> int:
+    if args.trials < 1:
+        raise ValueError("--trials must be >= 1")
+    if any(n < 0 for n in args.pedestrians):
+        raise ValueError("--pedestrians must be >= 0")
+    if args.replay is not None:
+        return run_replay(args)
+    import jax
+    import numpy as np
+
+    from zonojax.sim import env as E
+    from zonojax.sim import evaluate as V
+
+    planners = list(dict.fromkeys(args.planners + (list(BASELINES) if args.baselines else [])))
+    n_max = max(args.pedestrians)
+    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
+                                                                 flush=True))
+    t_start = time.perf_counter()
+    log(f"zonojax navigate: {args.trials} trials x {args.steps} steps, pedestrians "
+        f"{args.pedestrians}, crowd {args.crowd}, planners {planners}, "
+        f"{len(jax.devices())} {jax.devices()[0].platform} device(s)")
+    entries, groups, npz = [], [], {}
+    fig_runs = {}
+    for crowd_name in args.crowd:
+        crowd = make_crowd(crowd_name, args.holdout)
+        for pl_name in planners:
+            planner = make_planner(pl_name, args.holdout, args.capacity)
+            for n in args.pedestrians:
+                env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
+                                  safety_distance=args.safety_distance)
+                label = f"[{crowd_name} {pl_name} {n:2d} peds] "
+                res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(args.seed),
+                                   args.trials, chunk=args.chunk, progress=not args.quiet,
+                                   record_observations=True, label=label)
+                if args.timing_steps > 0:
+                    med, _, _ = V.solve_times(planner, res, per_trial=args.timing_steps)
+                else:
+                    med = None
+                s = res.summary(med)
+                e = {
+                    "pedestrians": n, "crowd": crowd_name, "planner": pl_name,
+                    "trials": args.trials, "success_rate": s["success_rate"],
+                    "collision_rate": s["collision_rate"],
+                    "min_distance_median": s["min_distance"]["median"],
+                    "steps_to_goal_median": s["steps_to_goal"]["median"],
+                    "velocity_median": s["mean_velocity"]["median"],
+                    "solve_hz_median": s.get("solve_hz", {}).get("median"),
+                    "wall_s": res.run_s, "compile_s": res.compile_s, "summary": s,
+                }
+                entries.append(e)
+                m = res.metrics
+                groups.append({
+                    "pedestrians": n, "crowd": crowd_name, "planner": pl_name,
+                    "mean_velocity": np.asarray(m.mean_velocity),
+                    "steps_to_goal": np.where(m.success, m.steps_to_goal, np.nan),
+                    "success": np.asarray(m.success),
+                    "solve_hz": (1.0 / med) if med is not None else np.full(args.trials, np.nan),
+                    "min_distance": np.asarray(m.min_distance),
+                })
+                if args.npz:
+                    tag = f"{crowd_name}_{pl_name}_{n}_"
+                    for k, v in res.trajectory._asdict().items():
+                        npz[tag + "traj_" + k] = np.asarray(v)
+                    for k, v in res.metrics._asdict().items():
+                        npz[tag + "metric_" + k] = np.asarray(v)
+                    if med is not None:
+                        npz[tag + "solve_time_s"] = med
+                fig_runs[(crowd_name, pl_name, n)] = (env, planner, res)
+    print(HEADER)
+    for e in entries:
+        print(_row(e))
+    total = time.perf_counter() - t_start
+    print(f"total {total:.1f} s (compile included); solve Hz = 1 / median single-solve wall "
+          f"time on recorded observations; d = {args.safety_distance} m")
+    out = {"results": [{k: v for k, v in e.items()} for e in entries],
+           "config": {k: getattr(args, k) for k in ("pedestrians", "trials", "crowd", "seed",
+                                                     "steps", "holdout", "capacity",
+                                                     "safety_distance")},
+           "planners": planners, "machine": _machine(), "total_s": total}
+    if args.json:
+        _write_json(args.json, out)
+        print(f"wrote {args.json}")
+    if args.npz:
+        np.savez_compressed(args.npz, **npz)
+        print(f"wrote {args.npz}")
+    if args.out:
+        _figures(args, groups, fig_runs, planners)
+    return 0
+
+
+def _figures(args, groups, fig_runs, planners) -> None:
+    import numpy as np
+
+    from zonojax.sim import _evaluate_figures as F
+
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "results.png")
+    F.results_figure(groups, path, safety_distance=args.safety_distance)
+    print(f"wrote {path}")
+    # storyboard + GIF: the first planner, densest crowd, first crowd model; the successful
+    # trial with the most steps (the most eventful one)
+    key = (args.crowd[0], planners[0], max(args.pedestrians))
+    env, planner, res = fig_runs[key]
+    m = res.metrics
+    steps = np.where(m.success, m.steps_to_goal, -1)
+    trial = int(np.argmax(steps)) if np.any(m.success) else 0
+    path = os.path.join(args.out, "frames.png")
+    F.frames_figure(env, planner, res, trial, path)
+    print(f"wrote {path}")
+    if not args.no_gif:
+        path = os.path.join(args.out, "trial.gif")
+        F.trial_gif(env, planner, res, trial, path)
+        print(f"wrote {path}")
+
+
+def _clean(x):
+    import math
+
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _write_json(path, obj) -> None:
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(_clean(obj), f, indent=1)
+
+
+def run_replay(args) -> int:
+    from zonojax.data import read_scene, split_files
+    from zonojax.sim import _evaluate_replay as R
+    from zonojax.sim import env as E
+
+    scenes = args.replay or ["univ"]
+    if "all" in scenes:
+        scenes = list(HOLDOUTS)
+    for h in scenes:
+        if h not in HOLDOUTS:
+            raise ValueError(f"unknown scene {h!r}; expected some of {HOLDOUTS} or 'all'")
+    planners = list(dict.fromkeys(args.planners + (list(BASELINES) if args.baselines else [])))
+    env = E.EnvConfig(safety_distance=args.safety_distance)
+    rows = []
+    hdr = (f"{'scene':8s} {'file':16s} {'planner':19s} {'trials':>6s} {'ADE m':>6s} "
+           f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'min d m':>7s} {'wall s':>7s}")
+    t_start = time.perf_counter()
+    for h in scenes:
+        files = split_files(args.data_dir, h, "test")
+        for pl_name in planners:
+            planner = make_planner(pl_name, h, args.capacity)  # weights trained without h
+            per_all = []
+            wall = 0.0
+            for f in files:
+                scene = read_scene(f)
+                trials = R.replay_trials(scene, env, limit=args.replay_limit)
+                if trials is None:
+                    continue
+                res, per = R.run_replay(trials, planner, env, progress=not args.quiet,
+                                        label=f"[{h} {scene.name} {pl_name}] ")
+                wall += res.run_s + res.compile_s
+                per_all.append(per)
+                s = R.summarize_replay(per)
+                rows.append({"scene": h, "file": scene.name, "planner": pl_name, **s,
+                             "wall_s": res.run_s, "compile_s": res.compile_s})
+            if len(per_all) > 1:
+                import numpy as np
+
+                merged = {k: np.concatenate([p[k] for p in per_all]) for k in per_all[0]}
+                rows.append({"scene": h, "file": "all", "planner": pl_name,
+                             **R.summarize_replay(merged), "wall_s": wall, "compile_s": 0.0})
+    print(hdr)
+    for r in rows:
+        print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:19s} {r['trials']:6d} "
+              f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {100 * r['success_rate']:8.0f} "
+              f"{100 * r['collision_rate']:6.0f} {_fmt(r['min_distance_median'], '7.2f')} "
+              f"{r['wall_s']:7.1f}")
+    total = time.perf_counter() - t_start
+    print(f"total {total:.1f} s; ADE/FDE: robot path vs the replaced person's real path "
+          f"(mean over trials); d = {args.safety_distance} m")
+    if args.json:
+        _write_json(args.json, {"replay": rows, "planners": planners, "machine": _machine(),
+                                "total_s": total})
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,247 @@
+"""ESN-MPC data: configuration, problem, warm start, solution (DESIGN §6)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from zonojax.lip import LIPParams
+from zonojax.models import LATENT_DIM, OBS_LEN
+from zonojax.zonotope import Zonotope
+
+# status codes (Solution.status, int32 inside jit)
+SOLVED = 0  # KKT tolerances met, constraints satisfied within tol_feas
+FEASIBLE = 1  # iteration cap reached; the returned plan satisfies the constraints
+INFEASIBLE = 2  # no iterate satisfied the constraints; the least-violating one is returned
+BRAKE = 3  # non-finite numbers (bad input or a numerical failure): a braking plan is returned
+STATUS_NAMES = {SOLVED: "solved", FEASIBLE: "feasible", INFEASIBLE: "infeasible",
+                BRAKE: "brake_fallback"}
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCConfig:
+    """ESN-MPC settings; hashable (a static ``jit`` argument). Paper defaults (Table II).
+
+    Problem:
+      horizon: N LIP steps (4).
+      lip: LIP constants and bounds on ``u_f``, ``u_dtheta`` and ``v``.
+      w_pos: W1, weight of ``||(p_N, v_N) - (goal, v_terminal)||^2`` (3).
+      w_heading: W2, weight of ``(theta_N - theta_goal)^2`` (1); ``theta_goal`` is the
+        bearing from the robot's current position to the goal, unwrapped to within pi of
+        the current heading.
+      v_terminal: terminal sagittal velocity target (0 m/s).
+      body_half_width: the robot body, two axis-aligned generators of this length (m)
+        added to every ESN zonotope (0.15).
+      sensing_radius: pedestrians whose current position is farther than this from the
+        robot are dropped from the problem (4 m); ``None`` keeps every masked one.
+      safety_margin: required ``margin`` of a pedestrian's centre outside the Minkowski
+        sum (m, 0 = the paper's strict ``> 0`` read as ``>= 0``).
+      ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);
+        a number ``w`` = softened: the cost gets ``w * sum max(0, -margin)^2`` instead
+        (the authors softened with a penalty of 100). Violations are reported either way.
+      zonotope_index: which of the 7 network zonotopes constrains MPC step ``q+1``
+        (``q = 0..N-1``): zonotope ``q + zonotope_index``. Zonotope ``i`` was trained to
+        cover future waypoints ``i`` and ``i+1`` (waypoint 0 = the next step), so with the
+        default 0 zonotope ``q`` holds the robot's position after step ``q+1`` (one of the
+        two waypoints it was trained to contain); 1 would pick the other one.
+    Solver (augmented Lagrangian, projected Newton inner steps on the input box):
+      max_iter: cap on Newton iterations, all outer loops together.
+      inner_iter: cap on Newton iterations per multiplier update.
+      tol_feas: largest allowed constraint violation (m) for ``SOLVED``/``FEASIBLE``.
+      tol_opt: projected-gradient tolerance of the Lagrangian, relative to
+        ``1 + |grad cost|``.
+      rho0, rho_max, rho_growth: penalty parameter schedule.
+      verbose: print one line per iteration (``jax.debug.print``).
+    """
+
+    horizon: int = 4
+    lip: LIPParams = LIPParams()
+    w_pos: float = 3.0
+    w_heading: float = 1.0
+    v_terminal: float = 0.0
+    body_half_width: float = 0.15
+    sensing_radius: float | None = 4.0
+    safety_margin: float = 0.0
+    ped_penalty: float | None = None
+    zonotope_index: int = 0
+    max_iter: int = 60
+    inner_iter: int = 8
+    tol_feas: float = 1e-5
+    tol_opt: float = 1e-4
+    rho0: float = 100.0
+    rho_max: float = 1e7
+    rho_growth: float = 10.0
+    verbose: bool = False
+
+    def __post_init__(self):
+        if self.horizon < 1 or self.horizon + self.zonotope_index > 7:
+            raise ValueError("MPCConfig needs 1 <= horizon and horizon + zonotope_index <= 7 "
+                             f"(7 network zonotopes), got {self.horizon}, {self.zonotope_index}")
+        for name in ("w_pos", "w_heading", "body_half_width", "tol_feas", "tol_opt", "rho0"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"MPCConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.max_iter < 1 or self.inner_iter < 1:
+            raise ValueError("MPCConfig.max_iter and inner_iter must be >= 1")
+
+    @property
+    def n_rows_ego(self) -> int:
+        """Facet pairs per ego zonotope (4 ESN + 2 body generators)."""
+        return 6
+
+
+@struct.dataclass
+class MPCProblem:
+    """One planning problem (a pytree; batch it with ``solve_batch`` or ``jax.vmap``).
+
+    Attributes:
+      x0: ``(4,)`` robot state ``(x, y, v, theta)`` (m, m, m/s, rad), global.
+      goal: ``(2,)`` goal position, global (m).
+      ped_history: ``(P, 8, 2)`` pedestrians' observed positions, global, oldest first;
+        the last one is the current position. ``P`` is the fixed maximum crowd size.
+      ped_mask: ``(P,)`` bool, which rows are real pedestrians.
+      ppn_params, esn_params: network parameter trees (``{'params': ...}``).
+      ppn_latent: ``(P, 16)`` PPN latents (zeros = prior mean).
+      esn_latent: ``(16,)`` ESN latent.
+    """
+
+    x0: jax.Array
+    goal: jax.Array
+    ped_history: jax.Array
+    ped_mask: jax.Array
+    ppn_params: dict
+    esn_params: dict
+    ppn_latent: jax.Array
+    esn_latent: jax.Array
+
+    @property
+    def max_pedestrians(self) -> int:
+        return self.ped_history.shape[-3]
+
+
+def make_problem(x0, goal, ped_history, ppn_params, esn_params, *, ped_mask=None,
+                 max_pedestrians: int | None = None, ppn_latent=None, esn_latent=None,
+                 dtype=None) -> MPCProblem:
+    """Build an :class:`MPCProblem`, padding the crowd to ``max_pedestrians`` rows.
+
+    Args:
+      x0: ``(4,)``; goal: ``(2,)``; ped_history: ``(n, 8, 2)`` (``n`` may be 0).
+      ped_mask: ``(n,)`` bool, default all true.
+      max_pedestrians: padded size ``P >= n`` (default ``n``); keep it fixed to avoid
+        recompiling when the crowd changes.
+    """
+    dtype = dtype or jnp.zeros(()).dtype
+    x0 = jnp.asarray(x0, dtype)
+    goal = jnp.asarray(goal, dtype)
+    hist = jnp.asarray(ped_history, dtype).reshape(-1, OBS_LEN, 2)
+    n = hist.shape[0]
+    p = n if max_pedestrians is None else int(max_pedestrians)
+    if x0.shape != (4,) or goal.shape != (2,):
+        raise ValueError(f"x0 must be (4,) and goal (2,), got {x0.shape}, {goal.shape}")
+    if p < n:
+        raise ValueError(f"{n} pedestrians do not fit max_pedestrians={p}")
+    mask = jnp.ones((n,), bool) if ped_mask is None else jnp.asarray(ped_mask, bool)
+    if mask.shape != (n,):
+        raise ValueError(f"ped_mask must be ({n},), got {mask.shape}")
+    hist = jnp.concatenate([hist, jnp.zeros((p - n, OBS_LEN, 2), dtype)])
+    mask = jnp.concatenate([mask, jnp.zeros((p - n,), bool)])
+    if ppn_latent is None:
+        ppn_latent = jnp.zeros((p, LATENT_DIM), dtype)
+    else:
+        ppn_latent = jnp.asarray(ppn_latent, dtype)
+        ppn_latent = jnp.concatenate(
+            [ppn_latent, jnp.zeros((p - ppn_latent.shape[0], LATENT_DIM), dtype)])
+    esn_latent = (jnp.zeros((LATENT_DIM,), dtype) if esn_latent is None
+                  else jnp.asarray(esn_latent, dtype))
+    return MPCProblem(x0, goal, hist, mask, ppn_params, esn_params, ppn_latent, esn_latent)
+
+
+def problem_batch_axes() -> MPCProblem:
+    """``in_axes`` for ``jax.vmap`` over problems that share the network parameters."""
+    return MPCProblem(0, 0, 0, 0, None, None, 0, 0)
+
+
+@struct.dataclass
+class Multipliers:
+    """Lagrange multipliers (>= 0) of the inequality constraints.
+
+    velocity: ``(N, 2)`` for ``v_{q+1} <= v_max`` and ``v_{q+1} >= v_min``;
+    containment: ``(N, 6)`` one per facet pair of the ego zonotope at step ``q+1``;
+    collision: ``(P, N)`` pedestrian ``k`` outside the Minkowski sum at step ``q+1`` (zero
+    when ``ped_penalty`` softens these).
+    """
+
+    velocity: jax.Array
+    containment: jax.Array
+    collision: jax.Array
+
+
+@struct.dataclass
+class WarmStart:
+    """Initial guess: inputs ``u (N, 2)`` and multipliers."""
+
+    u: jax.Array
+    multipliers: Multipliers
+
+
+@struct.dataclass
+class Stats:
+    """iterations (Newton steps), outer_iterations (multiplier updates), max_violation
+    (exact max over all constraints of the returned plan, m or m/s; 0 if feasible),
+    cost (the returned plan's cost, without any penalty), objective (cost plus the soft
+    pedestrian penalty, if any), stationarity (relative projected gradient of the
+    Lagrangian), converged, feasible (bools), rho (final penalty parameter)."""
+
+    iterations: jax.Array
+    outer_iterations: jax.Array
+    max_violation: jax.Array
+    cost: jax.Array
+    objective: jax.Array
+    stationarity: jax.Array
+    converged: jax.Array
+    feasible: jax.Array
+    rho: jax.Array
+
+
+@struct.dataclass
+class Solution:
+    """Result of :func:`zonojax.mpc.solve`.
+
+    u: ``(N, 2)`` inputs; x: ``(N+1, 4)`` LIP states (``x[0] = x0``);
+    ego_zonotopes: ``Zonotope`` centres ``(N, 2)``, generators ``(N, 2, 6)`` (ESN + body),
+    global, the one constraining ``x[q+1]``;
+    ped_zonotopes: centres ``(P, N, 2)``, generators ``(P, N, 2, 4)``, global;
+    multipliers: :class:`Multipliers`; status: int32 code (``STATUS_NAMES``); stats.
+    """
+
+    u: jax.Array
+    x: jax.Array
+    ego_zonotopes: Zonotope
+    ped_zonotopes: Zonotope
+    multipliers: Multipliers
+    status: jax.Array
+    stats: Stats
+
+
+def zero_multipliers(problem: MPCProblem, config: MPCConfig) -> Multipliers:
+    n = config.horizon
+    dt = problem.x0.dtype
+    return Multipliers(jnp.zeros((n, 2), dt), jnp.zeros((n, config.n_rows_ego), dt),
+                       jnp.zeros((problem.max_pedestrians, n), dt))
+
+
+def shift_warm_start(solution: Solution) -> WarmStart:
+    """The previous plan shifted by one step (last input repeated), for the next solve.
+
+    Works on batched solutions too (leading batch dimensions).
+    """
+    def sh(a, axis):
+        a = jnp.moveaxis(a, axis, 0)
+        a = jnp.concatenate([a[1:], a[-1:]], axis=0)
+        return jnp.moveaxis(a, 0, axis)
+
+    m = solution.multipliers
+    return WarmStart(sh(solution.u, -2), Multipliers(sh(m.velocity, -2), sh(m.containment, -2),
+                                                    sh(m.collision, -1)))

@@ -1,0 +1,545 @@
+"""ESN-MPC solved by an augmented Lagrangian with projected-Newton inner steps (DESIGN §6).
+
+The NLP, for inputs ``u = (u_q)_{q<N}`` (``u_q = (u_f, u_dtheta)``) and LIP states
+``x_{q+1} = step(x_q, u_q)``::
+
+    min_u  W1 ||(p_N, v_N) - (goal, v_terminal)||^2 + W2 (theta_N - theta_goal)^2
+    s.t.   u_lower <= u_q <= u_upper                                   (box, kept exactly)
+           v_min <= v_{q+1} <= v_max                                   (2 N rows)
+           A_q p_{q+1} - b_q <= 0   for every half-space of Z^ego_q     (14 N rows)
+           margin(<c^ego_q, [G^ego_q G^k_q]>, c^k_q) >= safety_margin   (P N rows)
+
+``Z^ego_q = ESN zonotope q (+) body`` and ``Z^k_q`` (PPN zonotope ``q`` of pedestrian
+``k``) are evaluated with the robot's first displacement ``dp(u_f0)`` as ``E_nxt`` input
+(the coupling), so every network output is a function of ``u_f0``. The pedestrian
+constraint is the exact ``max`` of its half-space rows (no smoothing); the containment
+constraint is split into its rows, which is the same set and smooth.
+
+Algorithm (one ``lax.while_loop``, every iteration one Newton step):
+  * evaluate the constraints and their Jacobian (forward mode: 8 input tangents through the
+    geometry, one ``u_f0`` tangent through the networks) and the exact Hessian of the cost;
+  * multiplier estimate ``lam_hat = max(0, lam + rho g)``; stop when the projected gradient
+    of ``cost + lam_hat . g`` is below ``tol_opt (1 + |grad cost|)``, the constraint
+    violation below ``tol_feas`` and complementarity holds;
+  * after an inner phase (projected gradient small, ``inner_iter`` steps, or no progress)
+    ``lam <- lam_hat`` and ``rho`` grows tenfold if the violation fell less than 4x;
+  * projected Newton step on the box (Bertsekas): the Hessian of the augmented Lagrangian
+    (exact for the cost, Gauss-Newton for the constraints) on the free variables,
+    eigenvalues made positive, a vectorised line search over 6 step lengths plus two
+    projected-gradient candidates, Armijo rule.
+The least-violating (then cheapest) iterate is kept; it is returned if the loop ends
+unconverged, and a braking plan replaces anything non-finite.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from zonojax import lip as lipmod
+from zonojax.mpc._nets import network_outputs, prepare
+from zonojax.mpc._problem import (
+    BRAKE, FEASIBLE, INFEASIBLE, SOLVED, MPCConfig, MPCProblem, Multipliers, Solution, Stats,
+    WarmStart, zero_multipliers,
+)
+from zonojax.zonotope import Zonotope
+
+_ALPHAS = (1.0, 0.5, 0.25, 0.1, 0.02)
+_PG_STEPS = (1.0,)
+
+
+class _Ctx(NamedTuple):
+    x0: jax.Array
+    goal: jax.Array
+    theta_goal: jax.Array
+    prep: object
+    mask: jax.Array  # (P,) float, observed and within the sensing radius
+    ppn: dict
+    esn: dict
+    esn_latent: jax.Array
+
+
+class Geometry(NamedTuple):
+    """Zonotopes of one plan. ego_center ``(N, 2)``, ego_gens ``(N, 2, 6)``,
+    ped_center ``(P, N, 2)``, ped_gens ``(P, N, 2, 4)`` (global)."""
+
+    ego_center: jax.Array
+    ego_gens: jax.Array
+    ped_center: jax.Array
+    ped_gens: jax.Array
+
+
+class Margins(NamedTuple):
+    """Constraint values of a plan, each ``<= 0`` when satisfied (m, or m/s for velocity).
+
+    velocity ``(N, 2)``: ``v - v_max`` and ``v_min - v``; containment ``(N,)``:
+    ``margin(Z^ego_q, p_{q+1})``; collision ``(P, N)``: ``safety_margin - margin(Z^mink,
+    c^k)`` (``-inf`` for pedestrians not in the problem); input ``(N,)``: box violation.
+    """
+
+    velocity: jax.Array
+    containment: jax.Array
+    collision: jax.Array
+    input: jax.Array
+
+
+def _lip_consts(lip: lipmod.LIPParams):
+    wt = lip.omega * lip.step_time
+    return math.sinh(wt) / lip.omega, 1.0 - math.cosh(wt)
+
+
+def rollout(lip: lipmod.LIPParams, x0, u):
+    """LIP states ``(N+1, 4)`` for inputs ``u: (N, 2)``, ``x0`` first.
+
+    The same numbers as :func:`zonojax.lip.rollout`, written in closed form (velocities
+    are linear in the foot placements, headings a cumulative sum) so that its derivatives
+    compile to a handful of vectorised operations.
+    """
+    n = u.shape[0]
+    wt = lip.omega * lip.step_time
+    ch, sh = math.cosh(wt), math.sinh(wt)
+    a, b = sh / lip.omega, 1.0 - ch
+    # v_q = ch^q v0 - omega sh sum_{j<q} ch^(q-1-j) uf_j
+    mv = np.zeros((n + 1, n))
+    for q in range(1, n + 1):
+        for j in range(q):
+            mv[q, j] = -lip.omega * sh * ch ** (q - 1 - j)
+    cv = np.array([ch**q for q in range(n + 1)])
+    low = np.tril(np.ones((n + 1, n)), -1)  # sum over j < q
+    dt = u.dtype
+    uf, ud = u[:, 0], u[:, 1]
+    v = jnp.asarray(cv, dt) * x0[2] + jnp.asarray(mv, dt) @ uf
+    th = x0[3] + jnp.asarray(low, dt) @ ud
+    dx = a * v[:-1] + b * uf
+    low = jnp.asarray(low, dt)
+    px = x0[0] + low @ (dx * jnp.cos(th[:-1]))
+    py = x0[1] + low @ (dx * jnp.sin(th[:-1]))
+    return jnp.stack([px, py, v, th], axis=-1)
+
+
+def first_displacement(lip, x0, u_f0):
+    """The robot's first displacement ``(2,)`` (global axes) as a function of ``u_f0``."""
+    a, b = _lip_consts(lip)
+    dx = a * x0[2] + b * u_f0
+    return dx * jnp.stack([jnp.cos(x0[3]), jnp.sin(x0[3])])
+
+
+def _context(problem: MPCProblem, config: MPCConfig) -> _Ctx:
+    x0, goal = problem.x0, problem.goal
+    p0 = x0[:2]
+    mask = jnp.asarray(problem.ped_mask, bool)
+    if config.sensing_radius is not None:
+        d = jnp.linalg.norm(problem.ped_history[:, -1, :] - p0, axis=-1)
+        mask = mask & (d <= config.sensing_radius)
+    dgoal = goal - p0
+    bearing = jnp.arctan2(dgoal[1], dgoal[0])
+    # unwrap to within pi of the current heading (smooth in u, no 2 pi jumps)
+    theta_goal = x0[3] + jnp.arctan2(jnp.sin(bearing - x0[3]), jnp.cos(bearing - x0[3]))
+    prep = prepare(problem.ppn_params, problem.esn_params, problem.ped_history, mask, p0, goal,
+                   problem.ppn_latent)
+    return _Ctx(x0, goal, theta_goal, prep, prep.mask, problem.ppn_params, problem.esn_params,
+                problem.esn_latent)
+
+
+def _geometry(ctx: _Ctx, config: MPCConfig, u_f0) -> Geometry:
+    n, i0 = config.horizon, config.zonotope_index
+    dp = first_displacement(config.lip, ctx.x0, u_f0)
+    out = network_outputs(ctx.ppn, ctx.esn, ctx.prep, dp, ctx.x0[:2], ctx.esn_latent)
+    body = config.body_half_width * jnp.eye(2, dtype=out.ego_gens.dtype)
+    ego_g = out.ego_gens[i0:i0 + n]
+    ego_g = jnp.concatenate([ego_g, jnp.broadcast_to(body, (n, 2, 2))], axis=-1)
+    return Geometry(out.ego_center[i0:i0 + n], ego_g, out.ped_center[:, i0:i0 + n],
+                    out.ped_gens[:, i0:i0 + n])
+
+
+def _facets(center, gens):
+    """Unit facet normals of ``<center, gens>`` and the support values along them.
+
+    For each generator ``g_i`` the normal ``n_i = (-g_i[1], g_i[0]) / |g_i|`` and
+    ``h_i = sum_j |n_i . g_j|``; a point ``p`` is inside iff ``|n_i . (p - c)| <= h_i`` for
+    every valid ``i`` (Althoff's half-spaces ``A p - b <= 0`` with each row paired with its
+    negative). Zero generators have no facet (``ok`` false). Shapes: ``gens (..., 2, k)``
+    -> ``n (..., k, 2)``, ``h (..., k)``, ``ok (..., k)``.
+    """
+    nrm = jnp.stack([-gens[..., 1, :], gens[..., 0, :]], axis=-1)
+    sq = jnp.sum(nrm * nrm, axis=-1)
+    ok = sq > 1e-18
+    nrm = nrm / jnp.sqrt(jnp.where(ok, sq, 1.0))[..., None]
+    h = jnp.sum(jnp.abs(jnp.einsum("...ki,...ij->...kj", nrm, gens)), axis=-1)
+    return nrm, h, ok
+
+
+def facet_rows(center, gens, p):
+    """``|n_i . (p - c)| - h_i`` per facet pair, ``-1`` (m) for absent facets: ``(..., k)``.
+
+    ``max`` over the last axis is ``<= 0`` exactly when ``p`` is in the zonotope (it is
+    the ``margin`` of :func:`zonojax.zonotope.margin` without its redundant end-cap rows,
+    which only matter for flat zonotopes; every zonotope here contains the robot body, so
+    none is flat).
+    """
+    nrm, h, ok = _facets(center, gens)
+    val = jnp.abs(jnp.einsum("...ki,...i->...k", nrm, p - center)) - h
+    return jnp.where(ok, val, -1.0)
+
+
+def _collision_rows(config: MPCConfig, geo: Geometry):
+    """``safety_margin - margin(<c_ego, [G_ego G_k]>, c_k)``: ``(P, N)``."""
+    gens = jnp.concatenate(
+        [jnp.broadcast_to(geo.ego_gens, geo.ped_gens.shape[:-1] + (6,)), geo.ped_gens], axis=-1)
+    marg = jnp.max(facet_rows(geo.ego_center, gens, geo.ped_center), axis=-1)
+    return config.safety_margin - marg
+
+
+def _constraint_parts(ctx: _Ctx, config: MPCConfig, xs, geo: Geometry):
+    lip = config.lip
+    v = xs[1:, 2]
+    g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)  # (N, 2)
+    g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])  # (N, 6)
+    return g_vel, g_cont, _collision_rows(config, geo)
+
+
+def _flat(parts, mask):
+    g_vel, g_cont, g_coll = parts
+    g_coll = jnp.where(mask[:, None] > 0, g_coll, -1.0)
+    return jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1), g_coll.reshape(-1)])
+
+
+def _cost(ctx: _Ctx, config: MPCConfig, xs):
+    xn = xs[-1]
+    dpos = xn[:2] - ctx.goal
+    return (config.w_pos * (jnp.sum(dpos**2) + (xn[2] - config.v_terminal) ** 2)
+            + config.w_heading * (xn[3] - ctx.theta_goal) ** 2)
+
+
+class _Eval(NamedTuple):
+    f: jax.Array
+    df: jax.Array
+    hf: jax.Array
+    g: jax.Array
+    jac: jax.Array
+
+
+class _State(NamedTuple):
+    w: jax.Array  # (2N,)
+    ev: _Eval  # everything evaluated at w
+    lam: jax.Array  # (m,)
+    rho: jax.Array
+    it: jax.Array
+    inner: jax.Array
+    outer: jax.Array
+    prev_viol: jax.Array
+    stall: jax.Array
+    done: jax.Array
+    kkt: jax.Array
+    pg: jax.Array
+    best_w: jax.Array
+    best_viol: jax.Array
+    best_f: jax.Array
+    lam_hat: jax.Array
+
+
+def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
+    n = config.horizon
+    lip = config.lip
+    dt = problem.x0.dtype
+    ctx = _context(problem, config)
+    p_max = problem.max_pedestrians
+    n_vel, n_cont = 2 * n, n * config.n_rows_ego
+    m = n_vel + n_cont + p_max * n
+    lb = jnp.tile(jnp.asarray(lip.u_lower, dt), n)
+    ub = jnp.tile(jnp.asarray(lip.u_upper, dt), n)
+    soft = config.ped_penalty is not None
+    is_coll = jnp.arange(m) >= n_vel + n_cont
+    hard = ~is_coll if soft else jnp.ones((m,), bool)
+    big = jnp.asarray(1e30, dt)
+
+    def rho_vec(rho):
+        if soft:
+            return jnp.where(is_coll, 2.0 * config.ped_penalty, rho)
+        return jnp.broadcast_to(rho, (m,))
+
+    def u_of(w):
+        return w.reshape(n, 2)
+
+    def primal(w):
+        xs = rollout(lip, ctx.x0, u_of(w))
+        geo = _geometry(ctx, config, w[0])
+        return _cost(ctx, config, xs), _flat(_constraint_parts(ctx, config, xs, geo), ctx.mask)
+
+    def cost_w(w_):
+        return _cost(ctx, config, rollout(lip, ctx.x0, u_of(w_)))
+
+    def evaluate(w) -> _Eval:
+        """cost, its gradient and Hessian; g and its Jacobian (m, 2N), at one point."""
+        f, df = jax.value_and_grad(cost_w)(w)
+        hf = jax.hessian(cost_w)(w)
+        s0 = w[0]
+        geo0, dgeo = jax.jvp(lambda s: _geometry(ctx, config, s), (s0,), (jnp.ones((), dt),))
+        # pedestrians: functions of u_f0 only -> one tangent
+        gc, dgc = jax.jvp(lambda gg: _collision_rows(config, gg), (geo0,), (dgeo,))
+        live = ctx.mask[:, None] > 0
+        gc = jnp.where(live, gc, -1.0).reshape(-1)
+        dgc = jnp.where(live, dgc, 0.0).reshape(-1)
+
+        def g_local(w_):  # velocity and containment; networks linearised in u_f0
+            geo = jax.tree_util.tree_map(lambda a, d: a + d * (w_[0] - s0), geo0, dgeo)
+            xs = rollout(lip, ctx.x0, u_of(w_))
+            v = xs[1:, 2]
+            g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)
+            g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])
+            return jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
+
+        gl, jl = g_local(w), jax.jacfwd(g_local)(w)
+        g = jnp.concatenate([gl, gc])
+        jc = jnp.zeros((gc.shape[0], 2 * n), dt).at[:, 0].set(dgc)
+        jac = jnp.concatenate([jl, jc], axis=0)
+        return _Eval(f, df, hf, g, jac)
+
+    def penalty(g, lam, rho):
+        r = rho_vec(rho)
+        return jnp.sum((jnp.maximum(0.0, lam + r * g) ** 2 - lam**2) / (2.0 * r))
+
+    def hard_violation(g):
+        return jnp.max(jnp.where(hard, jnp.maximum(g, 0.0), 0.0))
+
+    # initial guess
+    if warm_start is None:
+        lam0 = jnp.zeros((m,), dt)
+        u0 = _cold_start(ctx, config)
+    else:
+        mult = warm_start.multipliers
+        coll = jnp.where(ctx.mask[:, None] > 0, mult.collision, 0.0)
+        lam0 = jnp.concatenate([mult.velocity.reshape(-1), mult.containment.reshape(-1),
+                                coll.reshape(-1)]).astype(dt)
+        lam0 = jnp.where(jnp.isfinite(lam0), jnp.maximum(lam0, 0.0), 0.0)
+        u0 = warm_start.u.astype(dt)
+        u0 = jnp.where(jnp.isfinite(u0), u0, _cold_start(ctx, config))
+    if soft:
+        lam0 = jnp.where(is_coll, 0.0, lam0)
+    w0 = jnp.clip(u0.reshape(-1), lb, ub)
+
+    def body(st: _State) -> _State:
+        w, lam, rho, ev = st.w, st.lam, st.rho, st.ev
+        f, df, hf, g, jac = ev
+        viol = hard_violation(g)
+        finite = jnp.isfinite(f) & jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(jac))
+        # keep the least-violating, then cheapest iterate
+        feas, best_feas = viol <= config.tol_feas, st.best_viol <= config.tol_feas
+        better = finite & jnp.where(feas, ~best_feas | (f < st.best_f),
+                                    ~best_feas & (viol < st.best_viol))
+        best_w = jnp.where(better, w, st.best_w)
+        best_viol = jnp.where(better, viol, st.best_viol)
+        best_f = jnp.where(better, f, st.best_f)
+
+        def multiplier_estimate(lam, rho):
+            r = rho_vec(rho)
+            lam_hat = jnp.maximum(0.0, lam + r * g)
+            return lam_hat, df + jac.T @ lam_hat, (lam + r * g > 0).astype(dt) * r
+
+        scale = 1.0 + jnp.max(jnp.abs(df))
+        lam_hat, grad, act = multiplier_estimate(lam, rho)
+        pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub))) / scale
+        comp = jnp.max(jnp.where(hard, jnp.abs(jnp.minimum(lam_hat, -g)), 0.0))
+        kkt = finite & feas & (pg <= config.tol_opt) & (comp <= config.tol_feas)
+        stalled = finite & feas & (st.stall >= 2)
+        # outer (multiplier) update
+        inner_tol = jnp.maximum(config.tol_opt, 1e-2 * 0.2 ** st.outer.astype(dt))
+        do_outer = (pg <= inner_tol) | (st.inner >= config.inner_iter) | (st.stall >= 1)
+        do_outer = do_outer & ~kkt
+        lam_n = jnp.where(do_outer & hard, lam_hat, lam)
+        grow = do_outer & (viol > 0.25 * st.prev_viol)
+        rho_n = jnp.where(grow, jnp.minimum(rho * config.rho_growth, config.rho_max), rho)
+        prev_viol = jnp.where(do_outer, viol, st.prev_viol)
+        _, grad, act = multiplier_estimate(lam_n, rho_n)
+        # projected Newton direction on the free variables
+        eps = 1e-7
+        at_lb, at_ub = w <= lb + eps, w >= ub - eps
+        free = ~((at_lb & (grad > 0)) | (at_ub & (grad < 0)))
+        h = hf + (jac * act[:, None]).T @ jac
+        ff = free[:, None] & free[None, :]
+        h = jnp.where(ff, h, 0.0) + jnp.diag(jnp.where(free, 0.0, 1.0))
+        h = jnp.where(jnp.isfinite(h), h, 0.0)
+        evals, evecs = jnp.linalg.eigh(h)
+        floor = 1e-6 * (1.0 + jnp.max(jnp.abs(evals)))
+        evals = jnp.maximum(jnp.abs(evals), floor)
+        gfree = jnp.where(free, grad, 0.0)
+        d = -(evecs @ ((evecs.T @ gfree) / evals))
+        d = jnp.where(free, d, 0.0)
+        # trust region: at most half the box width in any input per step
+        width = ub - lb
+        d = d * jnp.minimum(1.0, 0.5 / jnp.maximum(jnp.max(jnp.abs(d) / width), 1e-30))
+        lmax = jnp.max(evals)
+        cands = [jnp.clip(w + a * d, lb, ub) for a in _ALPHAS]
+        cands += [jnp.clip(w - (c / lmax) * grad, lb, ub) for c in _PG_STEPS]
+        cands = jnp.stack(cands)
+        evs = jax.vmap(evaluate)(cands)
+        phi0 = f + penalty(g, lam_n, rho_n)
+        phis = evs.f + jax.vmap(lambda gg: penalty(gg, lam_n, rho_n))(evs.g)
+        phis = jnp.where(jnp.isfinite(phis), phis, big)
+        armijo = phis <= phi0 + 1e-4 * ((cands - w) @ grad)
+        n_newton = len(_ALPHAS)
+        first = jnp.argmax(armijo[:n_newton])
+        pg_best = n_newton + jnp.argmin(phis[n_newton:])
+        idx = jnp.where(jnp.any(armijo[:n_newton]), first,
+                        jnp.where(phis[pg_best] < phi0, pg_best, -1))
+        moved = (idx >= 0) & ~kkt & ~stalled
+        k = jnp.maximum(idx, 0)
+        w_new = jnp.where(moved, cands[k], w)
+        ev_new = jax.tree_util.tree_map(lambda a, b: jnp.where(moved, a[k], b), evs, ev)
+        if config.verbose:
+            jax.debug.print("it {i} f {f:.5f} viol {v:.2e} pg {pg:.2e} comp {c:.2e} rho {r:.1e} "
+                            "outer {o} idx {k} phi0 {p0:.5f} phis {ps}", i=st.it, f=f, v=viol,
+                            pg=pg, c=comp, r=rho_n, o=do_outer, k=idx, p0=phi0, ps=phis)
+        step = jnp.max(jnp.abs(w_new - w))
+        tiny = step <= 1e-6 * (1.0 + jnp.max(jnp.abs(w)))
+        return _State(
+            w=w_new, ev=ev_new, lam=lam_n, rho=rho_n, it=st.it + 1,
+            inner=jnp.where(do_outer, 0, st.inner + 1),
+            outer=st.outer + do_outer.astype(jnp.int32), prev_viol=prev_viol,
+            stall=jnp.where(tiny, st.stall + 1, 0), done=kkt | stalled | ~finite, kkt=kkt,
+            pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat)
+
+    st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
+                 it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
+                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False), pg=big,
+                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0)
+    st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
+
+    # the last iterate vs the best one kept
+    f_last, g_last = st.ev.f, st.ev.g
+    viol_last = hard_violation(g_last)
+    last_ok = jnp.isfinite(f_last) & jnp.all(jnp.isfinite(g_last))
+    last_feas = viol_last <= config.tol_feas
+    best_feas = st.best_viol <= config.tol_feas
+    take_last = last_ok & (st.kkt | jnp.where(
+        last_feas, ~best_feas | (f_last <= st.best_f), ~best_feas & (viol_last <= st.best_viol)))
+    w_fin = jnp.where(take_last, st.w, st.best_w)
+    f_fin, g_fin = primal(w_fin)
+    viol_fin = hard_violation(g_fin)
+    ok = jnp.all(jnp.isfinite(w_fin)) & jnp.isfinite(f_fin) & jnp.all(jnp.isfinite(g_fin))
+    converged = st.kkt & take_last & ok
+    status = jnp.where(converged, SOLVED,
+                       jnp.where(viol_fin <= config.tol_feas, FEASIBLE, INFEASIBLE))
+    status = jnp.where(ok, status, BRAKE).astype(jnp.int32)
+    u_fin = jnp.where(ok, u_of(w_fin), _brake(ctx, config))
+    return _finish(ctx, config, problem, u_fin, status, st, lam_hat=st.lam_hat,
+                   converged=converged)
+
+
+def _finish(ctx, config, problem, u, status, st, lam_hat, converged):
+    n = config.horizon
+    dt = u.dtype
+    xs = rollout(config.lip, ctx.x0, u)
+    geo = _geometry(ctx, config, u[0, 0])
+    parts = _constraint_parts(ctx, config, xs, geo)
+    g = _flat(parts, ctx.mask)
+    f = _cost(ctx, config, xs)
+    viol = jnp.maximum(jnp.max(g), 0.0)
+    obj = f
+    if config.ped_penalty is not None:
+        obj = f + config.ped_penalty * jnp.sum(jnp.maximum(g[-problem.max_pedestrians * n:], 0) ** 2)
+    n_vel, n_cont = 2 * n, n * config.n_rows_ego
+    lam_hat = jnp.where(jnp.isfinite(lam_hat), lam_hat, 0.0)
+    mult = Multipliers(lam_hat[:n_vel].reshape(n, 2),
+                       lam_hat[n_vel:n_vel + n_cont].reshape(n, config.n_rows_ego),
+                       lam_hat[n_vel + n_cont:].reshape(problem.max_pedestrians, n))
+    if config.ped_penalty is not None:
+        mult = mult.replace(collision=jnp.zeros_like(mult.collision))
+    stats = Stats(iterations=st.it, outer_iterations=st.outer,
+                  max_violation=jnp.where(jnp.isfinite(viol), viol, jnp.inf).astype(dt),
+                  cost=f, objective=obj, stationarity=st.pg, converged=converged,
+                  feasible=viol <= config.tol_feas, rho=st.rho)
+    return Solution(u=u, x=xs, ego_zonotopes=Zonotope(geo.ego_center, geo.ego_gens),
+                    ped_zonotopes=Zonotope(geo.ped_center, geo.ped_gens), multipliers=mult,
+                    status=status, stats=stats)
+
+
+def _steady_foot(lip, v):
+    wt = lip.omega * lip.step_time
+    return v * (math.cosh(wt) - 1.0) / (lip.omega * math.sinh(wt))
+
+
+def _cold_start(ctx: _Ctx, config: MPCConfig):
+    """Keep the current speed (clipped to the bounds) and turn towards the goal."""
+    lip = config.lip
+    v = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
+    dth = jnp.where(jnp.isfinite(ctx.theta_goal - ctx.x0[3]), ctx.theta_goal - ctx.x0[3], 0.0)
+    u_dth = jnp.clip(dth / config.horizon, *lip.u_dtheta_bounds)
+    u = jnp.stack([_steady_foot(lip, v) * jnp.ones(()), u_dth])
+    u = jnp.broadcast_to(u, (config.horizon, 2))
+    return jnp.clip(u, lip.u_lower, lip.u_upper)
+
+
+def _brake(ctx: _Ctx, config: MPCConfig):
+    """Foot placements that bring the sagittal velocity to zero as fast as the box allows."""
+    lip = config.lip
+    wt = lip.omega * lip.step_time
+    v = jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0)
+    us = []
+    for _ in range(config.horizon):
+        uf = jnp.clip(math.cosh(wt) * v / (lip.omega * math.sinh(wt)), *lip.u_f_bounds)
+        us.append(jnp.stack([uf, jnp.zeros_like(uf)]))
+        v = math.cosh(wt) * v - lip.omega * math.sinh(wt) * uf
+    return jnp.stack(us)
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _solve_jit(problem, config, warm_start):
+    return _solve_impl(problem, config, warm_start)
+
+
+def solve(problem: MPCProblem, config: MPCConfig = MPCConfig(),
+          warm_start: WarmStart | None = None) -> Solution:
+    """Solve one ESN-MPC problem; one ``jit`` (compiled once per config and crowd size P).
+
+    Args:
+      problem: :class:`MPCProblem` (fixed maximum crowd ``P`` plus mask).
+      config: :class:`MPCConfig` (static).
+      warm_start: :class:`WarmStart` (e.g. ``shift_warm_start(previous)``) or ``None``
+        (cold start: keep the speed, turn towards the goal).
+    Returns:
+      :class:`Solution`; ``status`` tells solved / feasible / infeasible / brake.
+    """
+    return _solve_jit(problem, config, warm_start)
+
+
+def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
+                warm_start: WarmStart | None = None) -> Solution:
+    """``solve`` vmapped over a leading batch axis of everything but the network params."""
+    return _solve_batch_jit(problems, config, warm_start)
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _solve_batch_jit(problems, config, warm_start):
+    axes = MPCProblem(0, 0, 0, 0, None, None, 0, 0)
+    if warm_start is None:
+        return jax.vmap(lambda p: _solve_impl(p, config, None), in_axes=(axes,))(problems)
+    return jax.vmap(lambda p, w: _solve_impl(p, config, w), in_axes=(axes, 0))(
+        problems, warm_start)
+
+
+def plan_margins(problem: MPCProblem, config: MPCConfig, u) -> Margins:
+    """Every constraint value of the plan ``u: (N, 2)`` (exact, no smoothing)."""
+    ctx = _context(problem, config)
+    xs = rollout(config.lip, ctx.x0, u)
+    geo = _geometry(ctx, config, u[0, 0])
+    g_vel, g_cont, g_coll = _constraint_parts(ctx, config, xs, geo)
+    g_coll = jnp.where(ctx.mask[:, None] > 0, g_coll, -jnp.inf)
+    return Margins(g_vel, jnp.max(g_cont, axis=-1), g_coll,
+                   lipmod.input_violation(config.lip, u))
+
+
+def plan_geometry(problem: MPCProblem, config: MPCConfig, u_f0) -> Geometry:
+    """The zonotopes for a first foot placement ``u_f0`` (what the constraints use)."""
+    return _geometry(_context(problem, config), config, u_f0)
+
+
+def plan_cost(problem: MPCProblem, config: MPCConfig, u):
+    """Terminal cost of the plan ``u: (N, 2)`` (without any pedestrian penalty)."""
+    ctx = _context(problem, config)
+    return _cost(ctx, config, rollout(config.lip, ctx.x0, u))

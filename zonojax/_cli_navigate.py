@@ -146,7 +146,8 @@ def run(args) -> int:
                 label = f"[{crowd_name} {pl_name} {n:2d} peds] "
                 res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(args.seed),
                                    args.trials, chunk=args.chunk, progress=not args.quiet,
-                                   record_observations=True, label=label)
+                                   record_observations=True, label=label,
+                                   stop_when_done=True)
                 if args.timing_steps > 0:
                     med, _, _ = V.solve_times(planner, res, per_trial=args.timing_steps)
                 else:

@@ -26,6 +26,16 @@ from zonojax.sim.crowds._registry import (
     step,
 )
 from zonojax.sim.crowds._replay import ReplayParams, init_replay, replay_state, replay_step
+from zonojax.sim.crowds._sgan import (
+    Discriminator,
+    Generator,
+    SGANConfig,
+    SGANParams,
+    generate,
+    init_sgan,
+    load_sgan,
+    sgan_step,
+)
 from zonojax.sim.crowds._simple import (
     ConstantVelocityParams,
     SocialForceParams,
@@ -47,6 +57,10 @@ __all__ = [
     "DT",
     "OBS_LEN",
     "ConstantVelocityParams",
+    "Discriminator",
+    "Generator",
+    "SGANConfig",
+    "SGANParams",
     "CrowdModel",
     "CrowdState",
     "ReplayParams",
@@ -54,6 +68,10 @@ __all__ = [
     "advance",
     "constant_velocity_step",
     "default_params",
+    "generate",
+    "init_sgan",
+    "load_sgan",
+    "sgan_step",
     "get_model",
     "init",
     "init_random",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
-from zonojax.sim.crowds import _replay, _simple
+from zonojax.sim.crowds import _replay, _sgan, _simple
 
 
 class CrowdModel(NamedTuple):
@@ -28,6 +28,7 @@ register_model(CrowdModel("constant_velocity", _simple.ConstantVelocityParams,
 register_model(CrowdModel("social_force", _simple.SocialForceParams,
                           _simple.social_force_step, True))
 register_model(CrowdModel("replay", _replay.ReplayParams, _replay.replay_step, False))
+register_model(CrowdModel("sgan", _sgan.SGANParams, _sgan.sgan_step, True))
 
 
 def model_names() -> tuple[str, ...]:
@@ -50,8 +51,7 @@ def default_params(name: str, **kwargs) -> Any:
         raise ValueError("replay parameters come from a scene: use init_replay(scene, start, "
                          "horizon, max_agents)")
     if name == "sgan":
-        from zonojax.sim.crowds._sgan import load_sgan
-        return load_sgan(**kwargs)
+        return _sgan.load_sgan(**kwargs)
     return get_model(name).params_type(**kwargs)
 
 

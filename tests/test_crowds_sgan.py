@@ -1,0 +1,166 @@
+"""Our Social-GAN: shapes, pooling against a brute-force reference, masks, reactivity to the
+robot, a short training run on real data, and the shipped weights' recorded accuracy."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax.sim import crowds
+from zonojax.sim.crowds import _sgan as sg
+
+DATA = "/work/shared/data/eth_ucy"
+CFG = sg.SGANConfig()
+
+
+@pytest.fixture(scope="module")
+def random_params():
+    return crowds.SGANParams(crowds.init_sgan(jax.random.key(0), CFG)[0], CFG)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return crowds.load_sgan("univ")
+
+
+def _obs(n, seed=0):
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(0, 8, (n, 2))
+    vel = rng.normal(0, 0.5, (n, 2)) + np.array([0.8, 0.0])
+    t = np.arange(8)[:, None, None] * 0.4
+    return jnp.asarray(start[None] + t * vel[None], jnp.float32)  # (8, n, 2)
+
+
+def test_generator_discriminator_shapes(random_params):
+    gv, dv = crowds.init_sgan(jax.random.key(1), CFG)
+    obs = _obs(5)
+    z = jnp.zeros((5, CFG.noise_dim))
+    rel = crowds.Generator(CFG).apply(gv, obs, jnp.ones(5, bool), z)
+    assert rel.shape == (CFG.pred_len, 5, 2)
+    fut = crowds.generate(random_params, obs, jnp.ones(5, bool), jax.random.key(0))
+    assert fut.shape == (12, 5, 2) and np.isfinite(np.asarray(fut)).all()
+    logits = crowds.Discriminator(CFG).apply(dv, jnp.concatenate([obs, fut], 0))
+    assert logits.shape == (5,)
+
+
+def test_pooling_matches_brute_force(random_params):
+    """Context vector against a plain numpy loop over agent pairs with the same weights."""
+    gv = random_params.generator
+    p = jax.tree.map(np.asarray, gv["params"])
+    obs = _obs(4, seed=3)
+    mask = np.array([True, True, False, True])
+    ctx = np.asarray(crowds.Generator(CFG).apply(gv, obs, jnp.asarray(mask),
+                                                 method=crowds.Generator.context))
+    h = np.asarray(sg._Encoder(CFG.embed_dim, CFG.enc_h).apply(
+        {"params": gv["params"]["encoder"]}, sg._rel(obs)))
+    relu = lambda x: np.maximum(x, 0)  # noqa: E731
+    dense = lambda x, q: x @ q["kernel"] + q["bias"]  # noqa: E731
+    last = np.asarray(obs[-1])
+    for i in range(4):
+        if not mask[i]:
+            continue
+        best = np.full(CFG.bottleneck, -np.inf)
+        for j in range(4):
+            if mask[j]:
+                e = dense(last[j] - last[i], p["pool_embed"])
+                m = relu(dense(relu(dense(np.concatenate([e, h[j]]), p["pool_1"])), p["pool_2"]))
+                best = np.maximum(best, m)
+        c = relu(dense(relu(dense(np.concatenate([h[i], best]), p["ctx_1"])), p["ctx_2"]))
+        np.testing.assert_allclose(ctx[i], c, rtol=1e-4, atol=1e-5)
+
+
+def _state(n_real, n_slots, seed=0):
+    obs = np.asarray(_obs(n_slots, seed))
+    return crowds.init(np.swapaxes(obs, 0, 1), jnp.arange(n_slots) < n_real)
+
+
+def _robot(pos, vel=(0.0, 0.0)):
+    t = np.arange(-7, 1)[:, None] * 0.4
+    return jnp.asarray(np.asarray(pos) + t * np.asarray(vel), jnp.float32)
+
+
+def test_sgan_step_masks_jit_vmap(random_params):
+    st = _state(4, 6)
+    moved = st.replace(history=st.history.at[4:].add(1.5))  # masked slots elsewhere
+    f = jax.jit(crowds.step)
+    robot = _robot((20.0, 20.0))
+    a = f(random_params, st, robot, jax.random.key(0))
+    b = f(random_params, moved, robot, jax.random.key(0))
+    np.testing.assert_allclose(a.positions[:4], b.positions[:4], atol=1e-6)  # no influence
+    np.testing.assert_array_equal(a.positions[4:], st.positions[4:])  # never move
+    n_compiled = f._cache_size()
+    f(random_params, a, robot, jax.random.key(1))
+    assert f._cache_size() == n_compiled
+    batch = jax.tree.map(lambda x: jnp.stack([x] * 3), st)
+    out = jax.jit(jax.vmap(crowds.step, (None, 0, None, 0)))(
+        random_params, batch, robot, jax.random.split(jax.random.key(2), 3))
+    assert out.history.shape == (3, 6, 8, 2) and np.isfinite(np.asarray(out.history)).all()
+    g = jax.grad(lambda r: jnp.sum(crowds.step(random_params, st, r,
+                                               jax.random.key(0)).positions))(robot)
+    assert np.isfinite(np.asarray(g)).all()
+
+
+def test_sgan_pedestrian_reacts_to_robot_in_its_way(shipped):
+    """Same noise; the robot far away vs standing 0.8 m ahead of pedestrian 0."""
+    hist = np.stack([np.stack([[0.4 * 1.2 * t, 0.0] for t in range(8)])])  # walking +x
+    st = crowds.init(hist)
+    x0 = np.asarray(st.positions[0])
+    key = jax.random.key(7)
+    free = crowds.step(shipped, st, _robot((30.0, 30.0)), key)
+    blocked = crowds.step(shipped, st, _robot(x0 + np.array([0.8, 0.0])), key)
+    d = float(jnp.linalg.norm(free.positions[0] - blocked.positions[0]))
+    assert d > 0.02, d
+    # and the robot's influence fades with distance: far away is the same as farther away
+    farther = crowds.step(shipped, st, _robot((60.0, 60.0)), key)
+    assert float(jnp.linalg.norm(free.positions[0] - farther.positions[0])) < d
+
+
+@pytest.mark.slow
+def test_short_training_lowers_losses_on_real_data():
+    from zonojax.data import read_scene, split_files
+
+    scene = read_scene(split_files(DATA, "univ", "train")[2])  # crowds_zara01_train
+    seqs = [s for s in sg.scene_sequences(scene) if s.shape[1] <= 4][:64]
+    data = sg.pad_sequences(seqs)
+    assert list(data.buckets) == [4]
+    cfg = dataclasses.replace(CFG, batch_size=16, best_k=4, iterations=45)
+    logs = []
+    _, _, hist = sg.train(cfg, data, log=logs.append, log_every=15)
+    assert len(hist) == 3 and len(logs) == 3
+    assert hist[-1]["variety"] < 0.5 * hist[0]["variety"]
+    assert hist[-1]["g"] < hist[0]["g"]
+    assert all(np.isfinite(h["d"]) for h in hist)
+
+
+@pytest.mark.slow
+def test_shipped_weights_reproduce_recorded_subset_accuracy(shipped, tmp_path):
+    import json
+
+    from zonojax._cli_sgan import SUBSET_SCENES
+    from zonojax.cli import main
+
+    card = sg.load_card("univ")
+    rec = card["metrics"]["subset"]
+    test, hashes = sg.load_sequences(DATA, "univ", "test")
+    assert hashes == card["data"]["test"]
+    out = tmp_path / "m.json"
+    assert main(["eval", "sgan", "--holdout", "univ", "--data-dir", DATA, "--subset",
+                 str(SUBSET_SCENES), "--seed", str(rec["seed"]), "--json", str(out)]) == 0
+    m = json.loads(out.read_text())
+    assert m["published"]["sgan_20v_20"] == [0.60, 1.26]
+    assert m["agents"] == rec["agents"] and m["scenes"] == rec["scenes"]
+    for k in ("ade", "fde", "ade_agent", "fde_agent", "cv_ade", "cv_fde"):
+        assert abs(m[k] - rec[k]) < 2e-3, (k, m[k], rec[k])
+    # independent check of the constant-velocity baseline with plain numpy
+    num, den = 0.0, 0
+    for s in test[:SUBSET_SCENES]:
+        d = s[7] - s[6]
+        pred = s[7][None] + np.arange(1, 13)[:, None, None] * d[None]
+        num += np.linalg.norm(pred - s[8:], axis=-1).mean(0).sum()
+        den += s.shape[1]
+    assert abs(num / den - m["cv_ade"]) < 1e-4
+    # best-of-20 beats a single sample, and SGAN beats constant velocity on this subset
+    one = sg.evaluate(shipped, sg.pad_sequences(test[:SUBSET_SCENES]), 1, 0)
+    assert m["ade_agent"] <= m["ade"] <= one["ade"] + 1e-6

@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "zonojax._cli_data",
     "zonojax._cli_nets",
     "zonojax._cli_navigate",
+    "zonojax._cli_sgan",
 ]
 
 

@@ -17,6 +17,7 @@ from zonojax.mpc._problem import (
     shift_warm_start,
     zero_multipliers,
 )
+from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
 from zonojax.mpc._solver import (
     Geometry,
     Margins,
@@ -43,15 +44,18 @@ __all__ = [
     "Solution",
     "Stats",
     "WarmStart",
+    "demo_params",
     "first_displacement",
     "make_problem",
     "plan_cost",
     "plan_geometry",
     "plan_margins",
     "problem_batch_axes",
+    "random_problem",
     "rollout",
     "shift_warm_start",
     "solve",
     "solve_batch",
+    "stack_problems",
     "zero_multipliers",
 ]

@@ -1,18 +1,9 @@
-"""PPN and ESN evaluated as functions of the MPC's first sagittal foot placement.
+"""PPN and ESN evaluated as functions of the MPC's first displacement.
 
 Everything the networks see except the robot's next displacement ``dp`` is fixed during
-one MPC solve, and ``dp = (a + b u_f0) (cos theta0, sin theta0)`` depends on the first
-input ``u_f0`` only (LIP, DESIGN §2). So the parts of the networks that do not depend on
-``dp`` (``E_ped`` of every pedestrian, the latent and ``E_goal`` contributions to the
-first decoder layers) are computed once per solve by :func:`prepare`, and
-:func:`network_outputs` evaluates only the ``dp``-dependent remainder. The result is
-identical (to rounding) to :func:`zonojax.models.ppn_predict` /
-:func:`zonojax.models.esn_predict` with the same parameters; ``tests/test_mpc_solver.py``
-checks that.
-
-The flax parameter trees are read directly (``{'params': {'E_ped': {'dense_0':
-{'kernel', 'bias'}, ...}}}``); :func:`mlp` is the same MLP (ReLU between layers, none
-after the last) as :class:`zonojax.models.MLP`.
+one MPC solve, and ``dp = (a v0 + b u_f0) (cos theta0, sin theta0)`` depends on the first
+input ``u_f0`` only (LIP, DESIGN §2). :func:`prepare` builds the solve-constant inputs;
+:func:`network_outputs` runs the public ``ppn_predict`` / ``esn_predict`` for one ``dp``.
 """
 
 from __future__ import annotations
@@ -22,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from zonojax.models import N_GENERATORS, N_ZONOTOPES
+from zonojax.models import esn_predict, ppn_predict
 
 
 def _layers(tree):
@@ -49,12 +40,12 @@ def mlp(tree, x, skip_first: bool = False):
 
 
 class Prepared(NamedTuple):
-    """Per-solve constants of the networks (everything that does not depend on ``dp``)."""
+    """Per-solve constants of the network inputs (everything that does not depend on ``dp``)."""
 
-    ppn_dlat0: jax.Array  # (P, 32) D_latent layer-0 pre-activation without the E_nxt part
-    ppn_fut0: jax.Array  # (P, 32) P_future layer-0 pre-activation, E_ped part + bias
+    ped_past: jax.Array  # (P, 8, 2) observed positions relative to the current one
     ped_current: jax.Array  # (P, 2) pedestrians' current positions (global, m)
-    esn_goal_feat: jax.Array  # (2,) E_goal(goal - p0)
+    ppn_latent: jax.Array  # (P, 16)
+    goal_rel: jax.Array  # (2,) goal - p0
     mask: jax.Array  # (P,) float, 1 for observed pedestrians
 
 
@@ -67,17 +58,10 @@ def prepare(ppn_params, esn_params, ped_history, ped_mask, p0, goal, ppn_latent)
       p0: ``(2,)`` robot position; goal: ``(2,)`` global goal (m).
       ppn_latent: ``(P, 16)`` PPN latents.
     """
-    pp = ppn_params["params"]
-    ep = esn_params["params"]
+    del ppn_params, esn_params
     cur = ped_history[:, -1, :]
-    past = ped_history - cur[:, None, :]
-    h_ped = mlp(pp["E_ped"], past.reshape(past.shape[0], -1))  # (P, 16)
-    kd, bd = pp["D_latent"]["dense_0"]["kernel"], pp["D_latent"]["dense_0"]["bias"]
-    dlat0 = h_ped @ kd[0:16] + ppn_latent @ kd[32:48] + bd
-    kf, bf = pp["P_future"]["dense_0"]["kernel"], pp["P_future"]["dense_0"]["bias"]
-    fut0 = h_ped @ kf[0:16] + bf
-    goal_feat = mlp(ep["E_goal"], goal - p0)
-    return Prepared(dlat0, fut0, cur, goal_feat, jnp.asarray(ped_mask, dlat0.dtype))
+    return Prepared(ped_history - cur[:, None, :], cur, ppn_latent, goal - p0,
+                    jnp.asarray(ped_mask, ped_history.dtype))
 
 
 class NetOut(NamedTuple):
@@ -103,28 +87,19 @@ def _split_zonotopes(raw):
 def network_outputs(ppn_params, esn_params, prep: Prepared, dp, p0, esn_latent) -> NetOut:
     """PPN for every pedestrian and ESN for the robot, given the robot's next displacement.
 
+    Calls the public :func:`zonojax.models.ppn_predict` / :func:`esn_predict` (so whatever
+    output decoding the models define is used as is); the solve-constant inputs come from
+    :func:`prepare` (XLA hoists their loop-invariant layers out of the solver loop).
+
     Args:
       dp: ``(2,)`` the robot's first displacement (global axes, m).
       p0: ``(2,)`` robot position; esn_latent: ``(16,)``.
     """
-    pp = ppn_params["params"]
-    ep = esn_params["params"]
-    # PPN: E_nxt(dp) is shared by every pedestrian
-    e_nxt = mlp(pp["E_nxt"], dp)  # (16,)
-    kd = pp["D_latent"]["dense_0"]["kernel"]
-    end_hat = mlp(pp["D_latent"], prep.ppn_dlat0 + e_nxt @ kd[16:32], skip_first=True)  # (P, 2)
-    kf = pp["P_future"]["dense_0"]["kernel"]
-    e_end = mlp(pp["E_end"], end_hat)  # (P, 16)
-    f0 = prep.ppn_fut0 + e_nxt @ kf[16:32] + e_end @ kf[32:48] + end_hat @ kf[48:50]
-    raw = mlp(pp["P_future"], f0, skip_first=True)  # (P, 70)
-    c_rel, ped_gens = _split_zonotopes(raw)  # relative to each pedestrian's current position
-    ped_center = c_rel + prep.ped_current[:, None, :]
+    p = prep.ped_past.shape[0]
+    zp, _ = ppn_predict(ppn_params, prep.ped_past, jnp.broadcast_to(dp, (p, 2)), prep.ppn_latent)
+    ped_center = zp.center + prep.ped_current[:, None, :]
     # ESN neighbour feature: sum over observed pedestrians of [current, 7 centres], ego-relative
     pts = jnp.concatenate([prep.ped_current[:, None, :], ped_center], axis=1) - p0  # (P, 8, 2)
     nb = jnp.sum(pts * prep.mask[:, None, None], axis=0)
-    cond = jnp.concatenate(
-        [prep.esn_goal_feat, mlp(ep["E_future"], nb.reshape(-1)), mlp(ep["E_nxt"], dp)]
-    )
-    raw_e = mlp(ep["D_latent"], jnp.concatenate([cond, esn_latent]))
-    e_rel, ego_gens = _split_zonotopes(raw_e)
-    return NetOut(e_rel + p0, ego_gens, ped_center, ped_gens)
+    ze = esn_predict(esn_params, prep.goal_rel, nb, dp, esn_latent)
+    return NetOut(ze.center + p0, ze.generators, ped_center, zp.generators)

@@ -54,6 +54,10 @@ class MPCConfig:
       tol_opt: projected-gradient tolerance of the Lagrangian, relative to
         ``1 + |grad cost|``.
       rho0, rho_max, rho_growth: penalty parameter schedule.
+      grid_points: before iterating, the pedestrian constraints (functions of ``u_f0``
+        alone) are evaluated at this many ``u_f0`` values and the initial ``u_f0`` moves to
+        the least-violating one nearest the initial guess if the guess violates more
+        (hard constraints only; 0 or 1 disables).
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -67,13 +71,14 @@ class MPCConfig:
     safety_margin: float = 0.0
     ped_penalty: float | None = None
     zonotope_index: int = 0
-    max_iter: int = 60
+    max_iter: int = 30
     inner_iter: int = 8
     tol_feas: float = 1e-5
     tol_opt: float = 1e-4
     rho0: float = 100.0
     rho_max: float = 1e7
     rho_growth: float = 10.0
+    grid_points: int = 16
     verbose: bool = False
 
     def __post_init__(self):

@@ -49,8 +49,11 @@ from zonojax.mpc._problem import (
 )
 from zonojax.zonotope import Zonotope
 
-_ALPHAS = (1.0, 0.5, 0.25, 0.1, 0.02)
-_PG_STEPS = (1.0,)
+# candidate steps per iteration, evaluated together: (Levenberg-Marquardt damping relative
+# to the largest curvature, fraction of the trust radius)
+_CANDIDATES = ((1e-7, 1.0), (1e-7, 0.3), (1e-4, 1.0), (1e-3, 1.0), (1e-2, 1.0))
+# largest step per input as a fraction of its box width; u_f0 (which moves the networks) less
+_TRUST_S, _TRUST = 0.2, 1.0
 
 
 class _Ctx(NamedTuple):
@@ -219,9 +222,10 @@ def _cost(ctx: _Ctx, config: MPCConfig, xs):
 class _Eval(NamedTuple):
     f: jax.Array
     df: jax.Array
-    hf: jax.Array
     g: jax.Array
     jac: jax.Array
+    geo0: Geometry
+    dgeo: Geometry
 
 
 class _State(NamedTuple):
@@ -236,6 +240,8 @@ class _State(NamedTuple):
     stall: jax.Array
     done: jax.Array
     kkt: jax.Array
+    stalled: jax.Array
+    radius: jax.Array
     pg: jax.Array
     best_w: jax.Array
     best_viol: jax.Array
@@ -274,10 +280,19 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     def cost_w(w_):
         return _cost(ctx, config, rollout(lip, ctx.x0, u_of(w_)))
 
+    def g_local(w_, geo0, dgeo):
+        """Velocity and containment rows; networks linearised in u_f0 around ``geo0``."""
+        s0 = geo0[1]
+        geo = jax.tree_util.tree_map(lambda a, d: a + d * (w_[0] - s0), geo0[0], dgeo)
+        xs = rollout(lip, ctx.x0, u_of(w_))
+        v = xs[1:, 2]
+        g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)
+        g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])
+        return jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
+
     def evaluate(w) -> _Eval:
-        """cost, its gradient and Hessian; g and its Jacobian (m, 2N), at one point."""
+        """cost and its gradient; g and its Jacobian (m, 2N), at one point."""
         f, df = jax.value_and_grad(cost_w)(w)
-        hf = jax.hessian(cost_w)(w)
         s0 = w[0]
         geo0, dgeo = jax.jvp(lambda s: _geometry(ctx, config, s), (s0,), (jnp.ones((), dt),))
         # pedestrians: functions of u_f0 only -> one tangent
@@ -285,20 +300,17 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         live = ctx.mask[:, None] > 0
         gc = jnp.where(live, gc, -1.0).reshape(-1)
         dgc = jnp.where(live, dgc, 0.0).reshape(-1)
-
-        def g_local(w_):  # velocity and containment; networks linearised in u_f0
-            geo = jax.tree_util.tree_map(lambda a, d: a + d * (w_[0] - s0), geo0, dgeo)
-            xs = rollout(lip, ctx.x0, u_of(w_))
-            v = xs[1:, 2]
-            g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)
-            g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])
-            return jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
-
-        gl, jl = g_local(w), jax.jacfwd(g_local)(w)
+        lin = (geo0, s0)
+        gl, jl = g_local(w, lin, dgeo), jax.jacfwd(g_local)(w, lin, dgeo)
         g = jnp.concatenate([gl, gc])
         jc = jnp.zeros((gc.shape[0], 2 * n), dt).at[:, 0].set(dgc)
         jac = jnp.concatenate([jl, jc], axis=0)
-        return _Eval(f, df, hf, g, jac)
+        return _Eval(f, df, g, jac, geo0, dgeo)
+
+    def lagrangian_hessian(w, lam_local, ev):
+        """Exact Hessian of ``cost + lam . g_local`` (networks linearised)."""
+        lin = (ev.geo0, w[0])
+        return jax.hessian(lambda w_: cost_w(w_) + lam_local @ g_local(w_, lin, ev.dgeo))(w)
 
     def penalty(g, lam, rho):
         r = rho_vec(rho)
@@ -322,10 +334,24 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     if soft:
         lam0 = jnp.where(is_coll, 0.0, lam0)
     w0 = jnp.clip(u0.reshape(-1), lb, ub)
+    if config.grid_points > 1:
+        # the pedestrian constraints depend on u_f0 only: scan it on a grid and start from
+        # the least-violating value nearest the initial guess
+        grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points, dtype=dt)
+        gcoll = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(grid)
+        gviol = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gcoll, -1.0), axis=(1, 2))
+        gviol = jnp.where(jnp.isfinite(gviol), jnp.maximum(gviol, 0.0), big)
+        near = jnp.abs(grid - w0[0])
+        score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
+        feasible_now = gviol[jnp.argmin(near)] <= jnp.min(gviol) + 1e-6
+        s_best = grid[jnp.argmin(score)]
+        s_init = jnp.where(feasible_now | (ctx.mask.sum() == 0), w0[0], s_best)
+        if not soft:
+            w0 = w0.at[0].set(s_init)
 
     def body(st: _State) -> _State:
         w, lam, rho, ev = st.w, st.lam, st.rho, st.ev
-        f, df, hf, g, jac = ev
+        f, df, g, jac = ev.f, ev.df, ev.g, ev.jac
         viol = hard_violation(g)
         finite = jnp.isfinite(f) & jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(jac))
         # keep the least-violating, then cheapest iterate
@@ -355,7 +381,9 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         grow = do_outer & (viol > 0.25 * st.prev_viol)
         rho_n = jnp.where(grow, jnp.minimum(rho * config.rho_growth, config.rho_max), rho)
         prev_viol = jnp.where(do_outer, viol, st.prev_viol)
-        _, grad, act = multiplier_estimate(lam_n, rho_n)
+        lam_hat_n, grad, act = multiplier_estimate(lam_n, rho_n)
+        n_local = 2 * n + n * config.n_rows_ego
+        hf = lagrangian_hessian(w, lam_hat_n[:n_local], ev)
         # projected Newton direction on the free variables
         eps = 1e-7
         at_lb, at_ub = w <= lb + eps, w >= ub - eps
@@ -365,30 +393,35 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         h = jnp.where(ff, h, 0.0) + jnp.diag(jnp.where(free, 0.0, 1.0))
         h = jnp.where(jnp.isfinite(h), h, 0.0)
         evals, evecs = jnp.linalg.eigh(h)
-        floor = 1e-6 * (1.0 + jnp.max(jnp.abs(evals)))
-        evals = jnp.maximum(jnp.abs(evals), floor)
+        lmax = jnp.max(jnp.abs(evals))
+        # trust-region path (More-Sorensen): shift past the most negative curvature
+        evals = evals + jnp.maximum(0.0, -jnp.min(evals))
         gfree = jnp.where(free, grad, 0.0)
-        d = -(evecs @ ((evecs.T @ gfree) / evals))
-        d = jnp.where(free, d, 0.0)
-        # trust region: at most half the box width in any input per step
+        gv = evecs.T @ gfree
         width = ub - lb
-        d = d * jnp.minimum(1.0, 0.5 / jnp.maximum(jnp.max(jnp.abs(d) / width), 1e-30))
-        lmax = jnp.max(evals)
-        cands = [jnp.clip(w + a * d, lb, ub) for a in _ALPHAS]
-        cands += [jnp.clip(w - (c / lmax) * grad, lb, ub) for c in _PG_STEPS]
-        cands = jnp.stack(cands)
+        trust = jnp.asarray(np.concatenate([[_TRUST_S], np.full(2 * n - 1, _TRUST)]), dt)
+
+        def direction(mu, radius):  # damped projected Newton step in a box trust region
+            d = -(evecs @ (gv / (evals + mu)))
+            d = jnp.where(free, d, 0.0)
+            return d * jnp.minimum(1.0, radius / jnp.maximum(jnp.max(jnp.abs(d) / (trust * width)),
+                                                             1e-30))
+
+        radii = [st.radius * r for _, r in _CANDIDATES]
+        cands = jnp.stack([jnp.clip(w + direction(c * (1.0 + lmax), r), lb, ub)
+                           for (c, _), r in zip(_CANDIDATES, radii)])
         evs = jax.vmap(evaluate)(cands)
         phi0 = f + penalty(g, lam_n, rho_n)
         phis = evs.f + jax.vmap(lambda gg: penalty(gg, lam_n, rho_n))(evs.g)
         phis = jnp.where(jnp.isfinite(phis), phis, big)
-        armijo = phis <= phi0 + 1e-4 * ((cands - w) @ grad)
-        n_newton = len(_ALPHAS)
-        first = jnp.argmax(armijo[:n_newton])
-        pg_best = n_newton + jnp.argmin(phis[n_newton:])
-        idx = jnp.where(jnp.any(armijo[:n_newton]), first,
-                        jnp.where(phis[pg_best] < phi0, pg_best, -1))
+        idx = jnp.argmin(phis)
+        idx = jnp.where(phis[idx] < phi0, idx, -1)
         moved = (idx >= 0) & ~kkt & ~stalled
         k = jnp.maximum(idx, 0)
+        # trust region: grow after a full-radius step, else shrink to what worked
+        radius = jnp.where(idx == 0, 2.0 * st.radius,
+                           jnp.where(idx > 0, jnp.stack(radii)[k], 0.1 * st.radius))
+        radius = jnp.clip(radius, 1e-4, 1.0)
         w_new = jnp.where(moved, cands[k], w)
         ev_new = jax.tree_util.tree_map(lambda a, b: jnp.where(moved, a[k], b), evs, ev)
         if config.verbose:
@@ -396,17 +429,20 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
                             "outer {o} idx {k} phi0 {p0:.5f} phis {ps}", i=st.it, f=f, v=viol,
                             pg=pg, c=comp, r=rho_n, o=do_outer, k=idx, p0=phi0, ps=phis)
         step = jnp.max(jnp.abs(w_new - w))
-        tiny = step <= 1e-6 * (1.0 + jnp.max(jnp.abs(w)))
+        gain = phi0 - jnp.where(moved, phis[k], phi0)
+        tiny = (step <= 1e-6 * (1.0 + jnp.max(jnp.abs(w)))) | (gain <= 1e-6 * (1.0 + jnp.abs(phi0)))
         return _State(
             w=w_new, ev=ev_new, lam=lam_n, rho=rho_n, it=st.it + 1,
             inner=jnp.where(do_outer, 0, st.inner + 1),
             outer=st.outer + do_outer.astype(jnp.int32), prev_viol=prev_viol,
             stall=jnp.where(tiny, st.stall + 1, 0), done=kkt | stalled | ~finite, kkt=kkt,
+            stalled=stalled, radius=radius,
             pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat)
 
     st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
                  it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
-                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False), pg=big,
+                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False),
+                 stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
                  best_w=w0, best_viol=big, best_f=big, lam_hat=lam0)
     st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
 
@@ -416,13 +452,13 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     last_ok = jnp.isfinite(f_last) & jnp.all(jnp.isfinite(g_last))
     last_feas = viol_last <= config.tol_feas
     best_feas = st.best_viol <= config.tol_feas
-    take_last = last_ok & (st.kkt | jnp.where(
+    take_last = last_ok & (st.kkt | st.stalled | jnp.where(
         last_feas, ~best_feas | (f_last <= st.best_f), ~best_feas & (viol_last <= st.best_viol)))
     w_fin = jnp.where(take_last, st.w, st.best_w)
     f_fin, g_fin = primal(w_fin)
     viol_fin = hard_violation(g_fin)
     ok = jnp.all(jnp.isfinite(w_fin)) & jnp.isfinite(f_fin) & jnp.all(jnp.isfinite(g_fin))
-    converged = st.kkt & take_last & ok
+    converged = (st.kkt | st.stalled) & take_last & ok
     status = jnp.where(converged, SOLVED,
                        jnp.where(viol_fin <= config.tol_feas, FEASIBLE, INFEASIBLE))
     status = jnp.where(ok, status, BRAKE).astype(jnp.int32)

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from zonojax.models import esn_predict, ppn_predict
+from zonojax.models import N_GENERATORS, N_ZONOTOPES, esn_predict, ppn_predict
 
 
 def _layers(tree):
@@ -96,10 +96,15 @@ def network_outputs(ppn_params, esn_params, prep: Prepared, dp, p0, esn_latent) 
       p0: ``(2,)`` robot position; esn_latent: ``(16,)``.
     """
     p = prep.ped_past.shape[0]
-    zp, _ = ppn_predict(ppn_params, prep.ped_past, jnp.broadcast_to(dp, (p, 2)), prep.ppn_latent)
-    ped_center = zp.center + prep.ped_current[:, None, :]
+    if p == 0:  # no pedestrian slots at all (static)
+        ped_center = jnp.zeros((0, N_ZONOTOPES, 2), dp.dtype)
+        ped_gens = jnp.zeros((0, N_ZONOTOPES, 2, N_GENERATORS), dp.dtype)
+    else:
+        zp, _ = ppn_predict(ppn_params, prep.ped_past, jnp.broadcast_to(dp, (p, 2)),
+                            prep.ppn_latent)
+        ped_center, ped_gens = zp.center + prep.ped_current[:, None, :], zp.generators
     # ESN neighbour feature: sum over observed pedestrians of [current, 7 centres], ego-relative
     pts = jnp.concatenate([prep.ped_current[:, None, :], ped_center], axis=1) - p0  # (P, 8, 2)
     nb = jnp.sum(pts * prep.mask[:, None, None], axis=0)
     ze = esn_predict(esn_params, prep.goal_rel, nb, dp, esn_latent)
-    return NetOut(ze.center + p0, ze.generators, ped_center, zp.generators)
+    return NetOut(ze.center + p0, ze.generators, ped_center, ped_gens)

@@ -339,7 +339,8 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         # the least-violating value nearest the initial guess
         grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points, dtype=dt)
         gcoll = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(grid)
-        gviol = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gcoll, -1.0), axis=(1, 2))
+        gviol = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gcoll, -1.0), axis=(1, 2),
+                        initial=-1.0)
         gviol = jnp.where(jnp.isfinite(gviol), jnp.maximum(gviol, 0.0), big)
         near = jnp.abs(grid - w0[0])
         score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)

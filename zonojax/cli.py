@@ -13,6 +13,7 @@ import sys
 COMMAND_MODULES = [
     "zonojax._cli_demo",
     "zonojax._cli_data",
+    "zonojax._cli_plan",
 ]
 
 

@@ -1,0 +1,198 @@
+"""``zonojax plan``: one ESN-MPC solve from a JSON scenario.
+
+Scenario schema (metres, radians, global frame)::
+
+    {
+      "robot": {"x": 0.0, "y": 6.0, "v": 0.4, "theta": 0.0},
+      "goal": [10.0, 10.0],
+      "pedestrians": [[[x, y], ... 8 observed positions, oldest first], ...],
+      "options": {                       # all optional
+        "max_pedestrians": 32,           # padded crowd size (fixed -> no recompilation)
+        "networks": "pretrained" | "demo",   # default: pretrained if shipped, else demo
+        "holdout": "univ",
+        "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 30
+      }
+    }
+
+Output JSON: ``status`` (string), ``u`` (N x 2), ``x`` ((N+1) x 4), ``ego_zonotopes`` and
+``ped_zonotopes`` as ``{centers, generators}`` (generators 2 x n_g per zonotope;
+pedestrians indexed like the scenario), ``margins`` (every constraint value, <= 0 when
+satisfied), ``solve_time_s`` (after compilation), ``compile_time_s``, ``stats``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import resources
+
+_OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
+                "sensing_radius", "max_iter"}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("plan", help="solve one ESN-MPC problem from a JSON scenario")
+    p.add_argument("--scenario", default=None,
+                   help="scenario JSON (default: the built-in zonojax/scenarios/example.json)")
+    p.add_argument("--json", default=None, help="write the plan here")
+    p.set_defaults(func=run)
+
+
+def _num(value, field):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"scenario field {field!r} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"scenario field {field!r} must be finite, got {value!r}")
+    return float(value)
+
+
+def _point(value, field):
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ValueError(f"scenario field {field!r} must be [x, y], got {value!r}")
+    return [_num(v, f"{field}[{i}]") for i, v in enumerate(value)]
+
+
+def parse_scenario(data) -> dict:
+    """Validate a scenario dict; returns ``{x0, goal, pedestrians, options}`` (plain lists).
+
+    Raises ``ValueError`` naming the offending field.
+    """
+    if not isinstance(data, dict):
+        raise ValueError("scenario must be a JSON object")
+    for key in ("robot", "goal", "pedestrians"):
+        if key not in data:
+            raise ValueError(f"scenario is missing the field {key!r}")
+    robot = data["robot"]
+    if not isinstance(robot, dict):
+        raise ValueError("scenario field 'robot' must be an object {x, y, v, theta}")
+    x0 = []
+    for k in ("x", "y", "v", "theta"):
+        if k not in robot:
+            raise ValueError(f"scenario is missing the field 'robot.{k}'")
+        x0.append(_num(robot[k], f"robot.{k}"))
+    goal = _point(data["goal"], "goal")
+    peds = data["pedestrians"]
+    if not isinstance(peds, list):
+        raise ValueError("scenario field 'pedestrians' must be a list")
+    hist = []
+    for i, track in enumerate(peds):
+        if not isinstance(track, list) or len(track) != 8:
+            n = len(track) if isinstance(track, list) else type(track).__name__
+            raise ValueError(f"scenario field 'pedestrians[{i}]' must list 8 observed [x, y] "
+                             f"positions, got {n}")
+        hist.append([_point(p, f"pedestrians[{i}][{j}]") for j, p in enumerate(track)])
+    options = data.get("options", {}) or {}
+    if not isinstance(options, dict):
+        raise ValueError("scenario field 'options' must be an object")
+    unknown = set(options) - _OPTION_KEYS
+    if unknown:
+        raise ValueError(f"unknown scenario option(s) {sorted(unknown)}; known: "
+                         f"{sorted(_OPTION_KEYS)}")
+    return {"x0": x0, "goal": goal, "pedestrians": hist, "options": options}
+
+
+def _networks(kind, holdout):
+    from zonojax import models
+    from zonojax.mpc import demo_params
+
+    if kind not in (None, "pretrained", "demo"):
+        raise ValueError(f"scenario option 'networks' must be 'pretrained' or 'demo', got {kind!r}")
+    if kind != "demo" and hasattr(models, "load_pretrained"):
+        try:
+            return models.load_pretrained("ppn", holdout), models.load_pretrained("esn", holdout), \
+                "pretrained"
+        except FileNotFoundError:
+            if kind == "pretrained":
+                raise
+    elif kind == "pretrained":
+        raise ValueError("no pretrained networks in this installation; use networks='demo'")
+    ppn, esn = demo_params()
+    return ppn, esn, "demo"
+
+
+def plan(scenario: dict) -> dict:
+    """Solve a parsed scenario; returns the output dict described in the module docstring."""
+    import time
+
+    import jax
+    import numpy as np
+
+    from zonojax import mpc
+
+    opts = scenario["options"]
+    n = len(scenario["pedestrians"])
+    p_max = int(opts.get("max_pedestrians", max(n, 1)))
+    if p_max < n:
+        raise ValueError(f"scenario option 'max_pedestrians'={p_max} is below the {n} "
+                         "pedestrians given")
+    cfg_kw = {}
+    for key in ("ped_penalty", "safety_margin", "sensing_radius"):
+        if key in opts:
+            cfg_kw[key] = None if opts[key] is None else _num(opts[key], f"options.{key}")
+    if "max_iter" in opts:
+        cfg_kw["max_iter"] = int(_num(opts["max_iter"], "options.max_iter"))
+    config = mpc.MPCConfig(**cfg_kw)
+    ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"))
+    hist = np.asarray(scenario["pedestrians"], float).reshape(n, 8, 2)
+    problem = mpc.make_problem(scenario["x0"], scenario["goal"], hist, ppn, esn,
+                               max_pedestrians=p_max)
+    t0 = time.perf_counter()
+    sol = jax.block_until_ready(mpc.solve(problem, config))
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = jax.block_until_ready(mpc.solve(problem, config))
+    t_solve = time.perf_counter() - t0
+    marg = mpc.plan_margins(problem, config, sol.u)
+    tolist = lambda a: np.asarray(a, float).tolist()
+    coll = np.asarray(marg.collision, float)[:n]
+    return {
+        "status": mpc.STATUS_NAMES[int(sol.status)],
+        "u": tolist(sol.u),
+        "x": tolist(sol.x),
+        "ego_zonotopes": {"centers": tolist(sol.ego_zonotopes.center),
+                          "generators": tolist(sol.ego_zonotopes.generators)},
+        "ped_zonotopes": {"centers": tolist(sol.ped_zonotopes.center[:n]),
+                          "generators": tolist(sol.ped_zonotopes.generators[:n])},
+        "margins": {
+            "velocity": tolist(marg.velocity),
+            "containment": tolist(marg.containment),
+            "collision": [[None if not math.isfinite(v) else v for v in row] for row in
+                          coll.tolist()],
+            "input": tolist(marg.input),
+            "note": "each value <= 0 when satisfied; collision is null for pedestrians "
+                    "outside the sensing radius",
+        },
+        "solve_time_s": t_solve,
+        "compile_time_s": max(t_first - t_solve, 0.0),
+        "networks": kind,
+        "stats": {"iterations": int(sol.stats.iterations),
+                  "outer_iterations": int(sol.stats.outer_iterations),
+                  "max_violation": float(sol.stats.max_violation),
+                  "cost": float(sol.stats.cost), "converged": bool(sol.stats.converged),
+                  "feasible": bool(sol.stats.feasible)},
+    }
+
+
+def run(args) -> int:
+    if args.scenario is None:
+        text = resources.files("zonojax").joinpath("scenarios/example.json").read_text()
+        source = "built-in example"
+    else:
+        with open(args.scenario) as fh:
+            text = fh.read()
+        source = args.scenario
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{source} is not valid JSON: {err}") from err
+    out = plan(parse_scenario(data))
+    print(f"plan ({source}): status {out['status']}, cost {out['stats']['cost']:.4f}, "
+          f"max violation {out['stats']['max_violation']:.2e}, "
+          f"{out['stats']['iterations']} iterations, solve {1e3 * out['solve_time_s']:.2f} ms "
+          f"(compile {out['compile_time_s']:.1f} s), networks: {out['networks']}")
+    print("u =", [[round(v, 4) for v in row] for row in out["u"]])
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+        print(f"wrote {args.json}")
+    return 0

@@ -168,6 +168,9 @@ class ReferenceSolver:
                 lbg += [-ca.inf]
                 ubg += [0.0]
         self._n_rows = (n, len(g_rows))
+        n_cont_rows = 2 * 6
+        self._g_fun = ca.Function("g", [w, params], [ca.vertcat(*g_rows)])
+        self._layout = (n, n_cont_rows)
         if cfg.ped_penalty is not None:
             raise ValueError("the reference solves the hard-constrained NLP (ped_penalty=None)")
         opts = {"ipopt.max_iter": max_iter, "ipopt.print_level": 0, "print_time": False,
@@ -197,6 +200,17 @@ class ReferenceSolver:
         return np.concatenate([x0, goal, [th_goal], hist.reshape(-1), mask.astype(float),
                                np.asarray(problem.ppn_latent, float).reshape(-1),
                                np.asarray(problem.esn_latent, float)])
+
+    def constraint_values(self, problem, u) -> dict:
+        """Constraint values of the plan ``u (N, 2)`` from the CasADi expressions, in the
+        layout of :class:`zonojax.mpc.Margins`: ``containment (N,)`` (max over the facet
+        rows), ``collision (P, N)``."""
+        n, rows = self._layout
+        g = np.asarray(self._g_fun(np.asarray(u, float).reshape(-1),
+                                   self.parameters(problem))).reshape(-1)
+        cont = g[n:n + n * rows].reshape(n, rows).max(axis=1)
+        coll = g[n + n * rows:].reshape(self.n_peds, n)
+        return {"velocity": g[:n], "containment": cont, "collision": coll}
 
     def solve(self, problem, u0=None) -> dict:
         """Solve; returns ``{u (N, 2), cost, success, status, iterations, solve_time_s}``.

@@ -580,3 +580,40 @@ def plan_cost(problem: MPCProblem, config: MPCConfig, u):
     """Terminal cost of the plan ``u: (N, 2)`` (without any pedestrian penalty)."""
     ctx = _context(problem, config)
     return _cost(ctx, config, rollout(config.lip, ctx.x0, u))
+
+
+@partial(jax.jit, static_argnames=("config", "wrt"))
+def _plan_jacobian_jit(problem, config, wrt, warm_start):
+    base = getattr(problem, wrt)
+    return jax.jacfwd(lambda v: _solve_impl(problem.replace(**{wrt: v}), config, warm_start).u)(
+        base)
+
+
+def plan_jacobian(problem: MPCProblem, config: MPCConfig = MPCConfig(), wrt: str = "goal",
+                  warm_start: WarmStart | None = None):
+    """Sensitivity of the whole plan ``u (N, 2)`` to one array field of the problem.
+
+    Forward-mode differentiation of the solver's iterations (the unrolled solver: every
+    Newton step, multiplier update and the final selection), so derivatives follow the
+    active set the solver ends on. ``wrt`` is ``"goal"``, ``"x0"``, ``"ped_history"``,
+    ``"ppn_latent"`` or ``"esn_latent"``; the result has shape ``(N, 2) + field.shape``
+    (``[..., q, j]`` first: ``jac[0]`` is the first input's sensitivity). For the network
+    parameters use :func:`plan_jvp`.
+    """
+    if wrt not in ("goal", "x0", "ped_history", "ppn_latent", "esn_latent"):
+        raise ValueError(f"plan_jacobian: unknown field {wrt!r}")
+    return _plan_jacobian_jit(problem, config, wrt, warm_start)
+
+
+@partial(jax.jit, static_argnames=("config",))
+def plan_jvp(problem: MPCProblem, tangent: MPCProblem, config: MPCConfig = MPCConfig()):
+    """Directional derivative of the plan ``u`` along ``tangent`` (an :class:`MPCProblem`
+    of the same structure, e.g. a perturbation of the network parameters with zeros
+    elsewhere); returns ``(u, du)``. Forward mode through the solver iterations."""
+    mask = problem.ped_mask
+
+    def f(p):
+        return _solve_impl(p.replace(ped_mask=mask), config, None).u
+
+    tangent = tangent.replace(ped_mask=jnp.zeros(mask.shape, jax.dtypes.float0))
+    return jax.jvp(f, (problem,), (tangent,))

@@ -1,0 +1,201 @@
+"""ESN-MPC solver: geometry, feasibility re-checked with zonojax.zonotope, LIP consistency,
+KKT residual, no recompilation across crowd sizes, vmap/no-NaN, warm start, sensitivities."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import lip, mpc
+from zonojax import zonotope as zt
+from zonojax.models import esn_predict, ppn_predict
+from zonojax.mpc import _solver as S
+
+P = 8
+CFG = mpc.MPCConfig()
+
+
+@pytest.fixture(scope="module")
+def nets():
+    return mpc.demo_params()
+
+
+@pytest.fixture(scope="module")
+def problems(nets):
+    rng = np.random.default_rng(7)
+    pp, ep = nets
+    return [mpc.random_problem(rng, pp, ep, n, P, goal=(10.0, 5.0))
+            for n in (0, 0, 1, 2, 3, 4, 6, 8)]
+
+
+def test_rollout_matches_lip():
+    rng = np.random.default_rng(0)
+    p = lip.LIPParams()
+    for _ in range(5):
+        x0 = jnp.asarray(rng.uniform([-1, -1, -0.1, -3], [1, 1, 1, 3]), jnp.float32)
+        u = jnp.asarray(rng.uniform(p.u_lower, p.u_upper, (4, 2)), jnp.float32)
+        np.testing.assert_allclose(S.rollout(p, x0, u), lip.rollout(p, x0, u), atol=1e-5)
+        np.testing.assert_allclose(mpc.first_displacement(p, x0, u[0, 0]),
+                                   S.rollout(p, x0, u)[1, :2] - x0[:2], atol=1e-6)
+
+
+def test_network_outputs_match_public_predict(nets, problems):
+    pp, ep = nets
+    prob = problems[-1]
+    ctx = S._context(prob, mpc.MPCConfig(sensing_radius=None))
+    dp = jnp.array([0.3, -0.1])
+    from zonojax.mpc._nets import network_outputs
+    out = network_outputs(pp, ep, ctx.prep, dp, prob.x0[:2], prob.esn_latent)
+    cur = prob.ped_history[:, -1]
+    zp, _ = ppn_predict(pp, prob.ped_history - cur[:, None], jnp.broadcast_to(dp, (P, 2)),
+                        prob.ppn_latent)
+    np.testing.assert_allclose(out.ped_center, zp.center + cur[:, None], atol=1e-5)
+    m = prob.ped_mask.astype(jnp.float32)
+    pts = jnp.concatenate([cur[:, None], zp.center + cur[:, None]], 1) - prob.x0[:2]
+    ze = esn_predict(ep, prob.goal - prob.x0[:2], (pts * m[:, None, None]).sum(0), dp,
+                     prob.esn_latent)
+    np.testing.assert_allclose(out.ego_center, ze.center + prob.x0[:2], atol=1e-5)
+    np.testing.assert_allclose(out.ego_gens, ze.generators, atol=1e-6)
+
+
+def test_facet_rows_agree_with_zonotope_margin():
+    rng = np.random.default_rng(1)
+    c = jnp.asarray(rng.normal(size=(200, 2)), jnp.float32)
+    g = jnp.asarray(rng.normal(size=(200, 2, 6)) * 0.5, jnp.float32)
+    p = jnp.asarray(rng.normal(size=(200, 2)) * 2, jnp.float32)
+    ours = jnp.max(S.facet_rows(c, g, p), -1)
+    ref = zt.margin(zt.Zonotope(c, g), p)
+    assert np.all(np.sign(np.asarray(ours)) == np.sign(np.asarray(ref)))
+    inside = np.asarray(ref) < 0  # inside: both are minus the distance to the boundary
+    np.testing.assert_allclose(np.asarray(ours)[inside], np.asarray(ref)[inside], atol=1e-5)
+    verts = zt.vertices(zt.Zonotope(c[:5], g[:5]))  # vertices lie on the boundary
+    on = jnp.max(S.facet_rows(c[:5, None], g[:5, None], verts), -1)
+    assert np.all(np.abs(np.asarray(on)) < 1e-4)
+
+
+def _check_plan(prob, sol, tol=1e-4):
+    """Feasibility re-checked with zonojax.zonotope and LIP consistency."""
+    u, x = np.asarray(sol.u), np.asarray(sol.x)
+    np.testing.assert_allclose(x, lip.rollout(CFG.lip, prob.x0, sol.u), atol=1e-4)
+    assert np.all(np.asarray(lip.input_violation(CFG.lip, sol.u)) <= 1e-7)
+    viol = [float(np.max(lip.velocity_violation(CFG.lip, sol.x[1:])))]
+    # geometry from the networks at the plan's own first displacement
+    geo = mpc.plan_geometry(prob, CFG, sol.u[0, 0])
+    np.testing.assert_allclose(sol.ego_zonotopes.center, geo.ego_center, atol=1e-5)
+    ego = zt.Zonotope(geo.ego_center, geo.ego_gens)
+    viol.append(float(np.max(zt.margin(ego, sol.x[1:, :2]))))
+    cur = np.asarray(prob.ped_history[:, -1])
+    seen = np.asarray(prob.ped_mask) & (np.linalg.norm(cur - x[0, :2], axis=-1) <= 4.0)
+    for k in np.nonzero(seen)[0]:
+        for q in range(CFG.horizon):
+            ped = zt.Zonotope(geo.ped_center[k, q], geo.ped_gens[k, q])
+            mink = zt.minkowski_sum(zt.Zonotope(geo.ego_center[q], geo.ego_gens[q]),
+                                    zt.Zonotope(jnp.zeros(2), ped.generators))
+            viol.append(-float(zt.margin(mink, ped.center)))
+    return max(viol)
+
+
+def test_solutions_feasible_and_lip_consistent(problems):
+    statuses = []
+    for prob in problems:
+        sol = mpc.solve(prob, CFG)
+        assert np.all(np.isfinite(np.asarray(sol.u)))
+        viol = _check_plan(prob, sol)
+        status = int(sol.status)
+        statuses.append(status)
+        # the reported violation is the exact one
+        assert abs(viol - float(sol.stats.max_violation)) < 1e-4 or viol <= 1e-5
+        if status in (mpc.SOLVED, mpc.FEASIBLE):
+            assert viol <= 1e-4
+            assert bool(sol.stats.feasible)
+        else:
+            assert status == mpc.INFEASIBLE and viol > CFG.tol_feas
+    assert statuses.count(mpc.SOLVED) + statuses.count(mpc.FEASIBLE) >= 3, statuses
+
+
+def test_kkt_residual_small_on_easy_problem(nets):
+    """Goal 0.6 m ahead, no pedestrians: the Lagrangian's projected gradient vanishes."""
+    pp, ep = nets
+    prob = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [0.6, 0.1], np.zeros((0, 8, 2)), pp, ep,
+                            max_pedestrians=P)
+    sol = mpc.solve(prob, CFG)
+    assert int(sol.status) == mpc.SOLVED
+    ctx = S._context(prob, CFG)
+    mult = sol.multipliers
+    lam = jnp.concatenate([mult.velocity.reshape(-1), mult.containment.reshape(-1)])
+
+    def lagrangian(w):
+        xs = S.rollout(CFG.lip, ctx.x0, w.reshape(4, 2))
+        geo = S._geometry(ctx, CFG, w[0])
+        g_vel, g_cont, _ = S._constraint_parts(ctx, CFG, xs, geo)
+        g = jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
+        return S._cost(ctx, CFG, xs) + lam @ g, g
+
+    w = sol.u.reshape(-1)
+    grad = jax.grad(lambda w: lagrangian(w)[0])(w)
+    lb, ub = jnp.tile(CFG.lip.u_lower, 4), jnp.tile(CFG.lip.u_upper, 4)
+    pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub)))
+    g = lagrangian(w)[1]
+    assert float(pg) <= 1e-2 * (1.0 + float(jnp.max(jnp.abs(jax.grad(
+        lambda w: S._cost(ctx, CFG, S.rollout(CFG.lip, ctx.x0, w.reshape(4, 2))))(w)))))
+    assert float(jnp.max(jnp.abs(lam * g))) <= 1e-3  # complementarity
+    assert float(jnp.max(g)) <= 1e-4
+
+
+def test_no_recompilation_across_crowd_sizes(problems):
+    mpc.solve(problems[0], CFG)
+    before = S._solve_jit._cache_size()
+    for prob in problems[1:]:
+        mpc.solve(prob, CFG)
+    assert S._solve_jit._cache_size() == before
+
+
+def test_vmap_no_nan_on_edge_cases(nets):
+    pp, ep = nets
+    rng = np.random.default_rng(11)
+    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+                                goal=rng.uniform(-5, 15, 2), edge_cases=True)
+             for _ in range(48)]
+    # plus NaN input: must come back as a braking plan, not NaN
+    bad = probs[0].replace(x0=probs[0].x0.at[0].set(jnp.nan))
+    probs.append(bad)
+    sols = mpc.solve_batch(mpc.stack_problems(probs), CFG)
+    assert np.all(np.isfinite(np.asarray(sols.u)))
+    assert np.all(np.isfinite(np.asarray(sols.stats.cost[:-1])))
+    st = np.asarray(sols.status)
+    assert set(st.tolist()) <= {0, 1, 2, 3}
+    assert st[-1] == mpc.BRAKE
+    # batched and single solves agree
+    one = mpc.solve(probs[3], CFG)
+    np.testing.assert_allclose(sols.u[3], one.u, atol=2e-4)
+
+
+def test_warm_start_shift(problems):
+    prob = problems[2]
+    sol = mpc.solve(prob, CFG)
+    ws = mpc.shift_warm_start(sol)
+    np.testing.assert_allclose(ws.u[:-1], sol.u[1:])
+    np.testing.assert_allclose(ws.multipliers.collision[:, :-1], sol.multipliers.collision[:, 1:])
+    again = mpc.solve(prob, CFG, mpc.WarmStart(sol.u, sol.multipliers))
+    assert int(again.status) in (mpc.SOLVED, mpc.FEASIBLE)
+    assert float(again.stats.cost) <= float(sol.stats.cost) + 1e-3
+    assert int(again.stats.iterations) <= int(sol.stats.iterations)
+
+
+@pytest.mark.slow
+def test_sensitivities_match_finite_differences(nets):
+    """Unrolled forward-mode derivatives of the plan w.r.t. goal, robot state and a
+    pedestrian position agree with central differences (same active set)."""
+    pp, ep = nets
+    hist = np.array([[[2.2 + 0.3 * k, 1.6 - 0.05 * k] for k in range(-7, 1)]])
+    prob = mpc.make_problem([0.0, 0.0, 0.4, 0.1], [6.0, 2.0], hist, pp, ep, max_pedestrians=P)
+    for wrt, eps in (("goal", 1e-2), ("x0", 1e-2), ("ped_history", 1e-2)):
+        jac = mpc.plan_jacobian(prob, CFG, wrt)
+        base = getattr(prob, wrt)
+        idx = (0,) if wrt != "ped_history" else (0, 7, 0)
+        e = jnp.zeros_like(base).at[idx].set(eps)
+        up = mpc.solve(prob.replace(**{wrt: base + e}), CFG).u
+        dn = mpc.solve(prob.replace(**{wrt: base - e}), CFG).u
+        fd = (up - dn) / (2 * eps)
+        an = jac[(slice(None), slice(None)) + idx]
+        np.testing.assert_allclose(an, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))

@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "zonojax._cli_nets",
     "zonojax._cli_navigate",
     "zonojax._cli_sgan",
+    "zonojax._cli_plan",
 ]
 
 

@@ -223,3 +223,30 @@ def test_navigate_cli_bad_input():
     from zonojax.cli import main
 
     assert main(["navigate", "--trials", "0"]) == 2
+
+
+@pytest.mark.slow
+def test_esn_mpc_closed_loop_without_pedestrians_reaches_goal():
+    """The paper's planner with the shipped UNIV weights, warm-started step to step; also the
+    decoupled baseline's network surgery pins PPN's outputs to those at the fixed dp."""
+    from zonojax.models import load_pretrained, ppn_predict
+    from zonojax.sim import _evaluate_mpc as VM
+
+    ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
+    dp = jnp.array([0.3, 0.1])
+    frozen = VM._freeze_enxt(ppn, dp)
+    past = jnp.stack([jnp.linspace(-2.0, 0.0, 8), jnp.linspace(1.0, 0.0, 8)], -1)
+    ref, _ = ppn_predict(ppn, past, dp, jnp.zeros(16))
+    moved, _ = ppn_predict(ppn, past, jnp.array([-0.2, 0.4]), jnp.zeros(16))
+    assert not np.allclose(moved.center, ref.center, atol=1e-4)  # PPN does react to dp
+    for other in (jnp.zeros(2), jnp.array([-0.2, 0.4])):
+        got, _ = ppn_predict(frozen, past, other, jnp.zeros(16))
+        assert np.allclose(got.center, ref.center, atol=1e-5)
+        assert np.allclose(got.generators, ref.generators, atol=1e-5)
+    cfg = E.EnvConfig(n_pedestrians=0, n_steps=30, goal=(2.0, 5.0), start_y=(4.5, 5.5),
+                      start_speed=0.3)
+    planner = V.esn_mpc(ppn, esn, capacity=1)
+    r = V.run_trials(cfg, _social_force_crowd(), planner, jax.random.PRNGKey(0), 1, chunk=30,
+                     progress=False)
+    assert np.all(r.metrics.success), r.trajectory.robot[:, -1]
+    assert np.all(np.isfinite(r.trajectory.robot))

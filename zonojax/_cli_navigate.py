@@ -1,9 +1,10 @@
 """``zonojax navigate``: closed-loop social navigation trials, the paper's results table and
 figures, baselines, and real-crowd replay.
 
-With no arguments it runs the paper's protocol on the built-in environment (14 x 14 m,
-goal (10, 10), 10 trials each at 5 / 15 / 30 pedestrians, Social-GAN crowd) with the shipped
-weights and prints the results table.
+With no arguments it runs the paper's set-up on the built-in environment (14 x 14 m, goal
+(10, 10), 5 / 15 / 30 pedestrians, Social-GAN crowd, ESN-MPC with the shipped UNIV weights),
+4 trials per crowd size so that it finishes in about two minutes on a 2-core CPU, and prints
+the results table; ``--trials 10`` is the paper's protocol.
 """
 
 from __future__ import annotations
@@ -25,10 +26,11 @@ def register(sub) -> None:
         "navigate",
         help="closed-loop navigation trials (the paper's protocol by default)",
         description="Closed-loop social navigation: random trials in the paper's 14 x 14 m "
-                    "arena (default: 10 trials at 5/15/30 pedestrians, SGAN crowd, ESN-MPC "
+                    "arena (default: 4 trials at 5/15/30 pedestrians, SGAN crowd, ESN-MPC "
                     "with shipped weights), or --replay on real ETH/UCY test scenes.")
     p.add_argument("--pedestrians", type=int, nargs="+", default=[5, 15, 30])
-    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--trials", type=int, default=4,
+                   help="trials per crowd size (the paper used 10)")
     p.add_argument("--crowd", nargs="+", default=["sgan"], choices=CROWDS)
     p.add_argument("--planners", nargs="+", default=["esn_mpc"], choices=PLANNERS)
     p.add_argument("--baselines", action="store_true",
@@ -41,7 +43,7 @@ def register(sub) -> None:
                    help="pedestrians the planner takes (nearest sensed first)")
     p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
     p.add_argument("--chunk", type=int, default=10, help="steps per compiled scan chunk")
-    p.add_argument("--timing-steps", type=int, default=10,
+    p.add_argument("--timing-steps", type=int, default=3,
                    help="solve-time samples per trial (0: skip timing)")
     p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",
                    help="real-crowd replay on these held-out test scenes instead "

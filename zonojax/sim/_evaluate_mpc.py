@@ -3,12 +3,14 @@
 
 * ``esn_mpc``: the paper's planner, :func:`zonojax.mpc.solve` warm-started from its own
   previous solution shifted by one step (:func:`zonojax.mpc.shift_warm_start`).
-* ``esn_mpc_decoupled``: the same problem and solver *without the PPN<->ego coupling*: the
-  networks get a fixed next displacement instead of the MPC's own first step, namely the
-  displacement of the warm start's first input (the step the robot would take by following
-  its previous plan). It is built by folding that fixed displacement into the first layer of
-  both networks' ``E_nxt`` encoders (kernel set to zero, bias ``b + dp K``), so the
-  zonotopes are exactly the networks' outputs at that ``dp`` and constant during the solve.
+* ``esn_mpc_decoupled``: the same problem and solver *without the PPN<->ego coupling*: PPN
+  (the pedestrians' predictions) gets a fixed robot next displacement instead of the MPC's
+  own first step, namely the displacement of the warm start's first input (the step the
+  robot would take by following its previous plan), so the pedestrians' zonotopes no longer
+  respond to the decision variables. It is built by folding that fixed displacement into
+  the first layer of PPN's ``E_nxt`` encoder (kernel set to zero, bias ``b + dp K``), which
+  makes PPN's outputs exactly its outputs at that ``dp`` (PPN uses the robot step nowhere
+  else). ESN is unchanged (its own first step is the robot's, not a coupling to the crowd).
 * ``lip_mpc_cv``: LIP-MPC with constant-velocity disc predictions and no ESN: the same
   horizon, LIP model, input/velocity bounds and terminal cost; each observed pedestrian is
   predicted to keep its last velocity, and the robot's position after step ``q+1`` must stay
@@ -61,7 +63,7 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
         if coupled:
             return ppn_params, esn_params
         dp = mpc.first_displacement(config.lip, obs.robot, carry.u[0, 0])
-        return _freeze_enxt(ppn_params, dp), _freeze_enxt(esn_params, dp)
+        return _freeze_enxt(ppn_params, dp), esn_params
 
     def init(obs):
         sol = mpc.solve(problem(obs, ppn_params, esn_params), config)

@@ -1,0 +1,56 @@
+"""Wall time of a batch of closed-loop trials (default: 1000 trials x 100 steps x 30
+pedestrians, SGAN crowd, ESN-MPC with the shipped UNIV weights), sharded over all visible
+devices. Compile time is reported separately; the run is the full 100 steps (no early stop)
+with nothing recorded but the trajectories.
+
+    python experiments/bench_navigate.py --trials 1000 --json bench.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--trials", type=int, default=1000)
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--pedestrians", type=int, default=30)
+    p.add_argument("--crowd", default="sgan")
+    p.add_argument("--planner", default="esn_mpc")
+    p.add_argument("--chunk", type=int, default=25)
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--json", default=None)
+    a = p.parse_args()
+
+    from zonojax._cli_navigate import _machine, make_crowd, make_planner
+    from zonojax.sim import env as E
+    from zonojax.sim import evaluate as V
+
+    crowd = make_crowd(a.crowd)
+    planner = make_planner(a.planner)
+    env = E.EnvConfig(n_pedestrians=a.pedestrians, n_steps=a.steps)
+    runs = []
+    for r in range(a.repeats + 1):  # the first call compiles
+        t0 = time.perf_counter()
+        res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
+        total = time.perf_counter() - t0
+        runs.append({"compile_s": res.compile_s, "run_s": res.run_s, "total_s": total,
+                     "success_rate": float(res.metrics.success.mean()),
+                     "collision_rate": float(res.metrics.collision.mean())})
+        print(json.dumps(runs[-1]), flush=True)
+    out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
+           "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
+           "trial_steps_per_s": a.trials * a.steps / min(x["run_s"] for x in runs[1:] or runs)}
+    print(json.dumps(out))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -276,7 +276,13 @@ def run_replay(args) -> int:
     for h in scenes:
         files = split_files(args.data_dir, h, "test")
         for pl_name in planners:
-            planner = make_planner(pl_name, h, args.capacity)  # weights trained without h
+            try:
+                planner = make_planner(pl_name, h, args.capacity)  # weights trained without h
+            except FileNotFoundError as err:
+                print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
+                rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,
+                             "skipped": str(err)})
+                continue
             per_all = []
             wall = 0.0
             for f in files:
@@ -299,6 +305,9 @@ def run_replay(args) -> int:
                              **R.summarize_replay(merged), "wall_s": wall, "compile_s": 0.0})
     print(hdr)
     for r in rows:
+        if r.get("skipped"):
+            print(f"{r['scene']:8s} {'-':16s} {r['planner']:19s} skipped: no weights")
+            continue
         print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:19s} {r['trials']:6d} "
               f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {100 * r['success_rate']:8.0f} "
               f"{100 * r['collision_rate']:6.0f} {_fmt(r['min_distance_median'], '7.2f')} "

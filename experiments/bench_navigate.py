@@ -20,6 +20,9 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=1000)
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--pedestrians", type=int, default=30)
+    p.add_argument("--also", type=int, nargs="*", default=[],
+                   help="further crowd sizes to run after the timed one (same compile: the "
+                        "crowd is padded to --pedestrians slots)")
     p.add_argument("--crowd", default="sgan")
     p.add_argument("--planner", default="esn_mpc")
     p.add_argument("--chunk", type=int, default=25)
@@ -40,16 +43,32 @@ def main() -> None:
         res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
         total = time.perf_counter() - t0
         runs.append({"compile_s": res.compile_s, "run_s": res.run_s, "total_s": total,
-                     "success_rate": float(res.metrics.success.mean()),
-                     "collision_rate": float(res.metrics.collision.mean())})
-        print(json.dumps(runs[-1]), flush=True)
+                     "summary": res.summary()})
+        print(json.dumps({k: v for k, v in runs[-1].items() if k != "summary"}), flush=True)
     out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
            "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
            "trial_steps_per_s": a.trials * a.steps / min(x["run_s"] for x in runs[1:] or runs)}
-    print(json.dumps(out))
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+    out["densities"] = {}
+    for n in [a.pedestrians] + list(a.also):
+        if n == a.pedestrians:
+            s = runs[0]["summary"]
+        else:
+            e = E.EnvConfig(n_pedestrians=n, max_pedestrians=a.pedestrians, n_steps=a.steps)
+            res = V.run_trials(e, crowd, planner, jax.random.PRNGKey(0), a.trials,
+                               chunk=a.chunk)
+            s = res.summary()
+        out["densities"][n] = s
+        print(json.dumps({"pedestrians": n, "success_rate": s["success_rate"],
+                          "collision_rate": s["collision_rate"],
+                          "min_distance_median": s["min_distance"]["median"],
+                          "steps_to_goal_median": s["steps_to_goal"]["median"],
+                          "velocity_median": s["mean_velocity"]["median"],
+                          "status_counts": s["status_counts"][:4], "wall_s": s["wall_s"]}),
+              flush=True)
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(out, f, indent=1)
+    print(json.dumps({k: v for k, v in out.items() if k not in ("runs", "densities")}))
 
 
 if __name__ == "__main__":

@@ -132,12 +132,14 @@ def test_kkt_residual_small_on_easy_problem(nets):
         return S._cost(ctx, CFG, xs) + lam @ g, g
 
     w = sol.u.reshape(-1)
-    grad = jax.grad(lambda w: lagrangian(w)[0])(w)
+    lagrangian = jax.jit(lagrangian)
+    grad = jax.jit(jax.grad(lambda w: lagrangian(w)[0]))(w)
     lb, ub = jnp.tile(CFG.lip.u_lower, 4), jnp.tile(CFG.lip.u_upper, 4)
     pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub)))
     g = lagrangian(w)[1]
-    assert float(pg) <= 1e-2 * (1.0 + float(jnp.max(jnp.abs(jax.grad(
-        lambda w: S._cost(ctx, CFG, S.rollout(CFG.lip, ctx.x0, w.reshape(4, 2))))(w)))))
+    dcost = jax.jit(jax.grad(lambda w: S._cost(ctx, CFG, S.rollout(CFG.lip, ctx.x0,
+                                                                     w.reshape(4, 2)))))(w)
+    assert float(pg) <= 1e-2 * (1.0 + float(jnp.max(jnp.abs(dcost))))
     assert float(jnp.max(jnp.abs(lam * g))) <= 1e-3  # complementarity
     assert float(jnp.max(g)) <= 1e-4
 
@@ -189,13 +191,17 @@ def test_sensitivities_match_finite_differences(nets):
     pp, ep = nets
     hist = np.array([[[2.2 + 0.3 * k, 1.6 - 0.05 * k] for k in range(-7, 1)]])
     prob = mpc.make_problem([0.0, 0.0, 0.4, 0.1], [6.0, 2.0], hist, pp, ep, max_pedestrians=P)
-    for wrt, eps in (("goal", 1e-2), ("x0", 1e-2), ("ped_history", 1e-2)):
-        jac = mpc.plan_jacobian(prob, CFG, wrt)
-        base = getattr(prob, wrt)
-        idx = (0,) if wrt != "ped_history" else (0, 7, 0)
-        e = jnp.zeros_like(base).at[idx].set(eps)
-        up = mpc.solve(prob.replace(**{wrt: base + e}), CFG).u
-        dn = mpc.solve(prob.replace(**{wrt: base - e}), CFG).u
+    zero = jax.tree_util.tree_map(jnp.zeros_like, prob)
+    eps = 1e-2
+    for field, idx in (("goal", (0,)), ("goal", (1,)), ("x0", (2,)), ("ped_history", (0, 7, 1))):
+        e = jnp.zeros_like(getattr(prob, field)).at[idx].set(1.0)
+        u, du = mpc.plan_jvp(prob, zero.replace(**{field: e}), CFG)
+        base = getattr(prob, field)
+        up = mpc.solve(prob.replace(**{field: base + eps * e}), CFG).u
+        dn = mpc.solve(prob.replace(**{field: base - eps * e}), CFG).u
         fd = (up - dn) / (2 * eps)
-        an = jac[(slice(None), slice(None)) + idx]
-        np.testing.assert_allclose(an, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))
+        np.testing.assert_allclose(du, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))
+    # the Jacobian helper is the same derivative
+    jac = mpc.plan_jacobian(prob, CFG, "goal")
+    _, du = mpc.plan_jvp(prob, zero.replace(goal=jnp.array([1.0, 0.0])), CFG)
+    np.testing.assert_allclose(jac[..., 0], du, atol=1e-4)

@@ -560,6 +560,7 @@ def _solve_batch_jit(problems, config, warm_start):
         problems, warm_start)
 
 
+@partial(jax.jit, static_argnames=("config",))
 def plan_margins(problem: MPCProblem, config: MPCConfig, u) -> Margins:
     """Every constraint value of the plan ``u: (N, 2)`` (exact, no smoothing)."""
     ctx = _context(problem, config)
@@ -571,11 +572,13 @@ def plan_margins(problem: MPCProblem, config: MPCConfig, u) -> Margins:
                    lipmod.input_violation(config.lip, u))
 
 
+@partial(jax.jit, static_argnames=("config",))
 def plan_geometry(problem: MPCProblem, config: MPCConfig, u_f0) -> Geometry:
     """The zonotopes for a first foot placement ``u_f0`` (what the constraints use)."""
     return _geometry(_context(problem, config), config, u_f0)
 
 
+@partial(jax.jit, static_argnames=("config",))
 def plan_cost(problem: MPCProblem, config: MPCConfig, u):
     """Terminal cost of the plan ``u: (N, 2)`` (without any pedestrian penalty)."""
     ctx = _context(problem, config)

@@ -130,7 +130,7 @@ def agreement(args, pp, ep, cfg, out):
     rng = np.random.default_rng(args.seed + 1)
     refs, cases = {}, []
     for k in range(args.agreement):
-        n = int(rng.integers(0, 31))
+        n = int(rng.choice([0, 2, 5, 10, 15, 20, 30]))  # a few crowd sizes: one IPOPT build each
         prob = scenario(rng, pp, ep, n)
         sol = mpc.solve(prob, cfg)
         if n not in refs:

@@ -411,26 +411,40 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         radii = [st.radius * r for _, r in _CANDIDATES]
         cands = jnp.stack([jnp.clip(w + direction(c * (1.0 + lmax), r), lb, ub)
                            for (c, _), r in zip(_CANDIDATES, radii)])
-        evs = jax.vmap(evaluate)(cands)
         phi0 = f + penalty(g, lam_n, rho_n)
-        phis = evs.f + jax.vmap(lambda gg: penalty(gg, lam_n, rho_n))(evs.g)
+        # rank the candidates on a model: LIP, cost and zonotope geometry exact, the network
+        # outputs linearised in u_f0 around w (exact for a ReLU net within its linear piece);
+        # then evaluate only the best one exactly and accept it if the merit decreased
+        live = ctx.mask[:, None] > 0
+
+        def model_merit(c):
+            lin = (ev.geo0, w[0])
+            geo = jax.tree_util.tree_map(lambda a_, d_: a_ + d_ * (c[0] - w[0]), ev.geo0, ev.dgeo)
+            gc = jnp.where(live, _collision_rows(config, geo), -1.0).reshape(-1)
+            gm = jnp.concatenate([g_local(c, lin, ev.dgeo), gc])
+            return cost_w(c) + penalty(gm, lam_n, rho_n)
+
+        phis = jax.vmap(model_merit)(cands)
         phis = jnp.where(jnp.isfinite(phis), phis, big)
-        idx = jnp.argmin(phis)
-        idx = jnp.where(phis[idx] < phi0, idx, -1)
-        moved = (idx >= 0) & ~kkt & ~stalled
-        k = jnp.maximum(idx, 0)
+        k = jnp.argmin(phis)
+        ev_k = evaluate(cands[k])
+        phi_k = ev_k.f + penalty(ev_k.g, lam_n, rho_n)
+        phi_k = jnp.where(jnp.isfinite(phi_k), phi_k, big)
+        accept = phi_k < phi0
+        idx = jnp.where(accept, k, -1)
+        moved = accept & ~kkt & ~stalled
         # trust region: grow after a full-radius step, else shrink to what worked
-        radius = jnp.where(idx == 0, 2.0 * st.radius,
-                           jnp.where(idx > 0, jnp.stack(radii)[k], 0.1 * st.radius))
+        rk = jnp.stack(radii)[k]
+        radius = jnp.where(accept, jnp.where(k == 0, 2.0 * st.radius, rk), 0.25 * rk)
         radius = jnp.clip(radius, 1e-4, 1.0)
         w_new = jnp.where(moved, cands[k], w)
-        ev_new = jax.tree_util.tree_map(lambda a, b: jnp.where(moved, a[k], b), evs, ev)
+        ev_new = jax.tree_util.tree_map(lambda a_, b_: jnp.where(moved, a_, b_), ev_k, ev)
         if config.verbose:
             jax.debug.print("it {i} f {f:.5f} viol {v:.2e} pg {pg:.2e} comp {c:.2e} rho {r:.1e} "
                             "outer {o} idx {k} phi0 {p0:.5f} phis {ps}", i=st.it, f=f, v=viol,
                             pg=pg, c=comp, r=rho_n, o=do_outer, k=idx, p0=phi0, ps=phis)
         step = jnp.max(jnp.abs(w_new - w))
-        gain = phi0 - jnp.where(moved, phis[k], phi0)
+        gain = phi0 - jnp.where(moved, phi_k, phi0)
         tiny = (step <= 1e-6 * (1.0 + jnp.max(jnp.abs(w)))) | (gain <= 1e-6 * (1.0 + jnp.abs(phi0)))
         return _State(
             w=w_new, ev=ev_new, lam=lam_n, rho=rho_n, it=st.it + 1,

@@ -34,15 +34,24 @@ def _obs(n, seed=0):
 
 
 def test_generator_discriminator_shapes(random_params):
-    gv, dv = crowds.init_sgan(jax.random.key(1), CFG)
+    gv = random_params.generator
+    _, dv = crowds.init_sgan(jax.random.key(0), CFG)
     obs = _obs(5)
-    z = jnp.zeros((5, CFG.noise_dim))
-    rel = crowds.Generator(CFG).apply(gv, obs, jnp.ones(5, bool), z)
+    mask = jnp.ones(5, bool)
+
+    @jax.jit
+    def run(obs, key):
+        rel = crowds.Generator(CFG).apply(gv, obs, mask, jnp.zeros((5, CFG.noise_dim)))
+        fut = crowds.generate(random_params, obs, mask, key)
+        logits = crowds.Discriminator(CFG).apply(dv, jnp.concatenate([obs, fut], 0))
+        return rel, fut, logits
+
+    rel, fut, logits = run(obs, jax.random.key(0))
     assert rel.shape == (CFG.pred_len, 5, 2)
-    fut = crowds.generate(random_params, obs, jnp.ones(5, bool), jax.random.key(0))
     assert fut.shape == (12, 5, 2) and np.isfinite(np.asarray(fut)).all()
-    logits = crowds.Discriminator(CFG).apply(dv, jnp.concatenate([obs, fut], 0))
     assert logits.shape == (5,)
+    # future = last observed + cumulative predicted displacements (noise z = 0 vs sampled)
+    assert not np.allclose(np.asarray(fut), np.asarray(obs[-1] + jnp.cumsum(rel, 0)))
 
 
 def test_pooling_matches_brute_force(random_params):
@@ -97,8 +106,8 @@ def test_sgan_step_masks_jit_vmap(random_params):
     out = jax.jit(jax.vmap(crowds.step, (None, 0, None, 0)))(
         random_params, batch, robot, jax.random.split(jax.random.key(2), 3))
     assert out.history.shape == (3, 6, 8, 2) and np.isfinite(np.asarray(out.history)).all()
-    g = jax.grad(lambda r: jnp.sum(crowds.step(random_params, st, r,
-                                               jax.random.key(0)).positions))(robot)
+    g = jax.jit(jax.grad(lambda r: jnp.sum(crowds.step(random_params, st, r,
+                                                       jax.random.key(0)).positions)))(robot)
     assert np.isfinite(np.asarray(g)).all()
 
 
@@ -108,12 +117,13 @@ def test_sgan_pedestrian_reacts_to_robot_in_its_way(shipped):
     st = crowds.init(hist)
     x0 = np.asarray(st.positions[0])
     key = jax.random.key(7)
-    free = crowds.step(shipped, st, _robot((30.0, 30.0)), key)
-    blocked = crowds.step(shipped, st, _robot(x0 + np.array([0.8, 0.0])), key)
+    f = jax.jit(crowds.step)
+    free = f(shipped, st, _robot((30.0, 30.0)), key)
+    blocked = f(shipped, st, _robot(x0 + np.array([0.8, 0.0])), key)
     d = float(jnp.linalg.norm(free.positions[0] - blocked.positions[0]))
     assert d > 0.02, d
     # and the robot's influence fades with distance: far away is the same as farther away
-    farther = crowds.step(shipped, st, _robot((60.0, 60.0)), key)
+    farther = f(shipped, st, _robot((60.0, 60.0)), key)
     assert float(jnp.linalg.norm(free.positions[0] - farther.positions[0])) < d
 
 
@@ -125,9 +135,9 @@ def test_short_training_lowers_losses_on_real_data():
     seqs = [s for s in sg.scene_sequences(scene) if s.shape[1] <= 4][:64]
     data = sg.pad_sequences(seqs)
     assert list(data.buckets) == [4]
-    cfg = dataclasses.replace(CFG, batch_size=16, best_k=4, iterations=45)
+    cfg = dataclasses.replace(CFG, batch_size=16, best_k=4, iterations=36)
     logs = []
-    _, _, hist = sg.train(cfg, data, log=logs.append, log_every=15)
+    _, _, hist = sg.train(cfg, data, log=logs.append, log_every=12)
     assert len(hist) == 3 and len(logs) == 3
     assert hist[-1]["variety"] < 0.5 * hist[0]["variety"]
     assert hist[-1]["g"] < hist[0]["g"]

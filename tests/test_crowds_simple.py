@@ -197,7 +197,7 @@ def test_social_force_grad_finite():
     def loss(robot):
         return jnp.sum(crowds.step(p, st, robot, jax.random.key(0)).positions)
 
-    g = jax.grad(loss)(_robot((7.0, 7.0), (0.5, 0.0)))
+    g = jax.jit(jax.grad(loss))(_robot((7.0, 7.0), (0.5, 0.0)))
     assert np.all(np.isfinite(np.asarray(g)))
 
 

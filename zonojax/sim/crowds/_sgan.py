@@ -184,6 +184,11 @@ class SGANParams:
 
 def init_sgan(key, cfg: SGANConfig = SGANConfig()):
     """Fresh ``(generator_vars, discriminator_vars)``."""
+    return _init_sgan(key, cfg)
+
+
+@jax.jit(static_argnums=1)
+def _init_sgan(key, cfg):
     kg, kd = jax.random.split(key)
     n = 3
     obs = jnp.zeros((cfg.obs_len, n, 2))

@@ -64,8 +64,8 @@ def test_pooling_matches_brute_force(random_params):
                                                  method=crowds.Generator.context))
     h = np.asarray(sg._Encoder(CFG.embed_dim, CFG.enc_h).apply(
         {"params": gv["params"]["encoder"]}, sg._rel(obs)))
-    relu = lambda x: np.maximum(x, 0)  # noqa: E731
-    dense = lambda x, q: x @ q["kernel"] + q["bias"]  # noqa: E731
+    relu = lambda x: np.maximum(x, 0)
+    dense = lambda x, q: x @ q["kernel"] + q["bias"]
     last = np.asarray(obs[-1])
     for i in range(4):
         if not mask[i]:

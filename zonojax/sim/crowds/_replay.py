@@ -49,7 +49,7 @@ def init_replay(scene, start: int, horizon: int, max_agents: int):
     of first appearance, at most ``max_agents`` (later ones are left out). After the file's
     last frame nobody is present. Returns ``(ReplayParams, CrowdState)``.
     """
-    t_total, p_total = scene.present.shape
+    t_total = scene.present.shape[0]
     if not 0 <= start < t_total:
         raise ValueError(f"start must be a time index in [0, {t_total}), got {start}")
     if horizon < 0 or max_agents < 1:

@@ -41,7 +41,7 @@ import numpy as np
 import optax
 from flax import serialization, struct
 
-from zonojax.sim.crowds._state import OBS_LEN, CrowdState, advance, check_robot_history
+from zonojax.sim.crowds._state import CrowdState, advance, check_robot_history
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[2] / "weights" / "sgan"
 BUCKETS = (4, 8, 16, 32, 64)
@@ -434,7 +434,7 @@ def evaluate(params: SGANParams, data: SceneBatches, num_samples: int = 20, seed
     tot = {k: 0.0 for k in ("ade", "fde", "ade_agent", "fde_agent", "cv_ade", "cv_fde")}
     base = jax.random.key(seed)
     scene_no = 0
-    for b, (traj, mask) in data.buckets.items():
+    for traj, mask in data.buckets.values():
         size = min(chunk, traj.shape[0])  # one compiled shape per bucket
         for s in range(0, traj.shape[0], size):
             t, m = traj[s:s + size], mask[s:s + size]

@@ -12,6 +12,7 @@ from flax import struct
 
 from zonojax.sim.crowds._state import DT, CrowdState, advance, check_robot_history
 
+
 # ---------------------------------------------------------------- constant velocity
 @struct.dataclass
 class ConstantVelocityParams:

@@ -174,3 +174,20 @@ def test_shipped_weights_reproduce_recorded_subset_accuracy(shipped, tmp_path):
     # best-of-20 beats a single sample, and SGAN beats constant velocity on this subset
     one = sg.evaluate(shipped, sg.pad_sequences(test[:SUBSET_SCENES]), 1, 0)
     assert m["ade_agent"] <= m["ade"] <= one["ade"] + 1e-6
+
+
+def test_every_shipped_card_loads_and_names_its_data():
+    from zonojax.data import file_sha256, split_files
+
+    cards = sorted(sg.WEIGHTS_DIR.glob("*.json"))
+    assert "univ" in [c.stem for c in cards]
+    for c in cards:
+        card = sg.load_card(c.stem)
+        params = sg.load_sgan(c.stem)
+        assert params.config == sg.SGANConfig(**card["config"])
+        assert f"--holdout {c.stem}" in card["command"] and f"--seed {card['seed']}" in card["command"]
+        for part in ("train", "test"):
+            files = split_files(DATA, c.stem, part)
+            assert card["data"][part] == {f.name: file_sha256(f) for f in files}
+        m = card["metrics"]["test"]
+        assert m["ade_agent"] <= m["ade"] and m["fde_agent"] <= m["fde"]

@@ -15,6 +15,9 @@ COMMAND_MODULES = [
     "zonojax._cli_data",
     "zonojax._cli_nets",
     "zonojax._cli_fullorder",
+    "zonojax._cli_navigate",
+    "zonojax._cli_sgan",
+    "zonojax._cli_plan",
 ]
 
 

@@ -1,0 +1,60 @@
+"""Batched, sharded closed-loop trials, planners and baselines; see
+:mod:`zonojax.sim._evaluate`."""
+
+from zonojax.sim._evaluate import (
+    CrowdModel,
+    LoopState,
+    PlanInfo,
+    Planner,
+    Result,
+    StepRecord,
+    compile_cache_size,
+    crowd_from_scenario,
+    initial_state,
+    last_sharding_devices,
+    load_trajectory,
+    loop_step,
+    plan_info,
+    reset_batch,
+    run_trials,
+    save_npz,
+    solve_times,
+    time_planner,
+    trial_keys,
+)
+from zonojax.sim._evaluate_mpc import CVMPCConfig, esn_mpc, lip_mpc_cv
+from zonojax.sim._evaluate_planners import (
+    SocialForceRobotConfig,
+    goal_tracker,
+    lip_track,
+    social_force_robot,
+)
+
+__all__ = [
+    "CVMPCConfig",
+    "CrowdModel",
+    "LoopState",
+    "PlanInfo",
+    "Planner",
+    "Result",
+    "SocialForceRobotConfig",
+    "StepRecord",
+    "compile_cache_size",
+    "crowd_from_scenario",
+    "esn_mpc",
+    "goal_tracker",
+    "initial_state",
+    "last_sharding_devices",
+    "lip_mpc_cv",
+    "lip_track",
+    "load_trajectory",
+    "loop_step",
+    "plan_info",
+    "reset_batch",
+    "run_trials",
+    "save_npz",
+    "social_force_robot",
+    "solve_times",
+    "time_planner",
+    "trial_keys",
+]

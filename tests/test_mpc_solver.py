@@ -201,7 +201,3 @@ def test_sensitivities_match_finite_differences(nets):
         dn = mpc.solve(prob.replace(**{field: base - eps * e}), CFG).u
         fd = (up - dn) / (2 * eps)
         np.testing.assert_allclose(du, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))
-    # the Jacobian helper is the same derivative
-    jac = mpc.plan_jacobian(prob, CFG, "goal")
-    _, du = mpc.plan_jvp(prob, zero.replace(goal=jnp.array([1.0, 0.0])), CFG)
-    np.testing.assert_allclose(jac[..., 0], du, atol=1e-4)

@@ -85,7 +85,7 @@ def latency(args, pp, ep, cfg, out):
             # observation (what the closed loop does every step)
             ws = mpc.shift_warm_start(sol)
             t0 = time.perf_counter()
-            solw = jax.block_until_ready(mpc.solve(prob, cfg, ws))
+            jax.block_until_ready(mpc.solve(prob, cfg, ws))
             t_warm.append(time.perf_counter() - t0)
             # IPOPT on the identical NLP (its time: the IPOPT call only)
             hist = np.asarray(prob.ped_history[:n]) if n else np.zeros((0, 8, 2))

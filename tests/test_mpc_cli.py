@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from zonojax import cli, mpc
-from zonojax._cli_plan import parse_scenario
 from zonojax import zonotope as zt
+from zonojax._cli_plan import parse_scenario
 
 
 def _good():

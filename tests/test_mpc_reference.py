@@ -7,7 +7,7 @@ import pytest
 from zonojax import mpc
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
-from zonojax.mpc._reference import ReferenceSolver  # noqa: E402
+from zonojax.mpc._reference import ReferenceSolver
 
 P = 8
 CFG = mpc.MPCConfig()

@@ -75,7 +75,7 @@ def test_facet_rows_agree_with_zonotope_margin():
 
 def _check_plan(prob, sol, tol=1e-4):
     """Feasibility re-checked with zonojax.zonotope and LIP consistency."""
-    u, x = np.asarray(sol.u), np.asarray(sol.x)
+    x = np.asarray(sol.x)
     np.testing.assert_allclose(x, lip.rollout(CFG.lip, prob.x0, sol.u), atol=1e-4)
     assert np.all(np.asarray(lip.input_violation(CFG.lip, sol.u)) <= 1e-7)
     viol = [float(np.max(lip.velocity_violation(CFG.lip, sol.x[1:])))]
@@ -195,7 +195,7 @@ def test_sensitivities_match_finite_differences(nets):
     eps = 1e-2
     for field, idx in (("goal", (0,)), ("goal", (1,)), ("x0", (2,)), ("ped_history", (0, 7, 1))):
         e = jnp.zeros_like(getattr(prob, field)).at[idx].set(1.0)
-        u, du = mpc.plan_jvp(prob, zero.replace(**{field: e}), CFG)
+        _, du = mpc.plan_jvp(prob, zero.replace(**{field: e}), CFG)
         base = getattr(prob, field)
         up = mpc.solve(prob.replace(**{field: base + eps * e}), CFG).u
         dn = mpc.solve(prob.replace(**{field: base - eps * e}), CFG).u

@@ -44,8 +44,16 @@ import numpy as np
 from zonojax import lip as lipmod
 from zonojax.mpc._nets import network_outputs, prepare
 from zonojax.mpc._problem import (
-    BRAKE, FEASIBLE, INFEASIBLE, SOLVED, MPCConfig, MPCProblem, Multipliers, Solution, Stats,
-    WarmStart, zero_multipliers,
+    BRAKE,
+    FEASIBLE,
+    INFEASIBLE,
+    SOLVED,
+    MPCConfig,
+    MPCProblem,
+    Multipliers,
+    Solution,
+    Stats,
+    WarmStart,
 )
 from zonojax.zonotope import Zonotope
 

@@ -110,6 +110,9 @@ class MPCProblem:
       ppn_params, esn_params: network parameter trees (``{'params': ...}``).
       ppn_latent: ``(P, 16)`` PPN latents (zeros = prior mean).
       esn_latent: ``(16,)`` ESN latent.
+      cost_scale: ``(2,)`` multipliers of ``W1`` and ``W2`` (``None`` = ones). The weights
+        themselves are static configuration; this traced factor is what the weight
+        sensitivity (``zonojax.sensitivity.weight_sensitivity``) differentiates.
     """
 
     x0: jax.Array
@@ -120,6 +123,7 @@ class MPCProblem:
     esn_params: dict
     ppn_latent: jax.Array
     esn_latent: jax.Array
+    cost_scale: jax.Array | None = None
 
     @property
     def max_pedestrians(self) -> int:

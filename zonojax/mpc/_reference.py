@@ -46,26 +46,33 @@ def _mlp(ca, tree, x):
     return x
 
 
-def _decode(ca, raw):
-    """70 outputs -> 7 (centre (2,), generator list of 4 (2,) columns)."""
+def _decode(ca, raw, velocity):
+    """70 outputs -> 7 (centre (2,), generator list of 4 (2,) columns), with the centres
+    as ``zonojax.models`` reads them: residuals around constant ``velocity``, accumulated,
+    ``c_i = (i + 1.5) v + sum_{j <= i} d_j``."""
     out = []
+    offset = 0
     for z in range(N_ZONOTOPES):
         r = raw[z * 10:(z + 1) * 10]
-        out.append((r[0:2], [r[2 + 2 * j:4 + 2 * j] for j in range(N_GENERATORS)]))
+        offset = offset + r[0:2]
+        out.append(((z + 1.5) * velocity + offset,
+                    [r[2 + 2 * j:4 + 2 * j] for j in range(N_GENERATORS)]))
     return out
 
 
 def _ppn(ca, pp, past_flat, robot_next, z):
+    """``past_flat``: the 8 positions relative to the current one, ``[x_0, y_0, x_1, ...]``."""
+    velocity = past_flat[2 * OBS_LEN - 2:2 * OBS_LEN] - past_flat[2 * OBS_LEN - 4:2 * OBS_LEN - 2]
     cond = ca.vertcat(_mlp(ca, pp["E_ped"], past_flat), _mlp(ca, pp["E_nxt"], robot_next))
-    end_hat = _mlp(ca, pp["D_latent"], ca.vertcat(cond, z))
+    end_hat = (N_ZONOTOPES + 1) * velocity + _mlp(ca, pp["D_latent"], ca.vertcat(cond, z))
     raw = _mlp(ca, pp["P_future"], ca.vertcat(cond, _mlp(ca, pp["E_end"], end_hat), end_hat))
-    return _decode(ca, raw)
+    return _decode(ca, raw, velocity)
 
 
 def _esn(ca, ep, goal, nb_flat, ego_next, z):
     cond = ca.vertcat(_mlp(ca, ep["E_goal"], goal), _mlp(ca, ep["E_future"], nb_flat),
                       _mlp(ca, ep["E_nxt"], ego_next))
-    return _decode(ca, _mlp(ca, ep["D_latent"], ca.vertcat(cond, z)))
+    return _decode(ca, _mlp(ca, ep["D_latent"], ca.vertcat(cond, z)), ego_next)
 
 
 def _signed_rows(ca, center, gens, p):

@@ -68,7 +68,9 @@ def demo_params(key=None, ego_gen=0.3, ped_gen=0.1, gain=0.02):
     k1, k2 = jax.random.split(key)
     ppn, esn = init_ppn(k1), init_esn(k2)
     box = np.array([[1.0, 0.0, 0.5, 0.5], [0.0, 1.0, 0.5, -0.5]])
-    mid = [z + 1.5 for z in range(N_ZONOTOPES)]
+    # zonojax.models already centres zonotope i at (i + 1.5) v (constant velocity) plus the
+    # accumulated raw offsets, so the stand-ins output zero offsets (plus the small random part)
+    mid = [0.0] * N_ZONOTOPES
     pp = jax.tree_util.tree_map(lambda a: a, ppn["params"])
     ep = jax.tree_util.tree_map(lambda a: a, esn["params"])
     # PPN: flat past (16) rows 12, 13 = past[-2] - current = -v

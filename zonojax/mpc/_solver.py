@@ -73,6 +73,7 @@ class _Ctx(NamedTuple):
     ppn: dict
     esn: dict
     esn_latent: jax.Array
+    cost_scale: jax.Array | None
 
 
 class Geometry(NamedTuple):
@@ -154,7 +155,7 @@ def _context(problem: MPCProblem, config: MPCConfig) -> _Ctx:
     prep = prepare(problem.ppn_params, problem.esn_params, problem.ped_history, mask, p0, goal,
                    problem.ppn_latent)
     return _Ctx(x0, goal, theta_goal, prep, prep.mask, problem.ppn_params, problem.esn_params,
-                problem.esn_latent)
+                problem.esn_latent, problem.cost_scale)
 
 
 def _geometry(ctx: _Ctx, config: MPCConfig, u_f0) -> Geometry:
@@ -223,8 +224,11 @@ def _flat(parts, mask):
 def _cost(ctx: _Ctx, config: MPCConfig, xs):
     xn = xs[-1]
     dpos = xn[:2] - ctx.goal
-    return (config.w_pos * (jnp.sum(dpos**2) + (xn[2] - config.v_terminal) ** 2)
-            + config.w_heading * (xn[3] - ctx.theta_goal) ** 2)
+    w_pos, w_heading = config.w_pos, config.w_heading
+    if ctx.cost_scale is not None:
+        w_pos, w_heading = w_pos * ctx.cost_scale[0], w_heading * ctx.cost_scale[1]
+    return (w_pos * (jnp.sum(dpos**2) + (xn[2] - config.v_terminal) ** 2)
+            + w_heading * (xn[3] - ctx.theta_goal) ** 2)
 
 
 class _Eval(NamedTuple):
@@ -401,7 +405,10 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         ff = free[:, None] & free[None, :]
         h = jnp.where(ff, h, 0.0) + jnp.diag(jnp.where(free, 0.0, 1.0))
         h = jnp.where(jnp.isfinite(h), h, 0.0)
-        evals, evecs = jnp.linalg.eigh(h)
+        # The step's matrix is frozen for differentiation: eigh's JVP divides by eigenvalue
+        # gaps (NaN for repeated eigenvalues), and at a converged iterate the unrolled
+        # derivative of u - M grad(u, theta) is -H^-1 d grad/d theta whatever M is.
+        evals, evecs = jnp.linalg.eigh(jax.lax.stop_gradient(h))
         lmax = jnp.max(jnp.abs(evals))
         # trust-region path (More-Sorensen): shift past the most negative curvature
         evals = evals + jnp.maximum(0.0, -jnp.min(evals))

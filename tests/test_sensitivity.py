@@ -1,0 +1,123 @@
+"""Gradient sensitivity study: forward-mode derivatives through the solver and the implicit
+(KKT) weight derivatives agree with finite differences (re-solving with perturbed inputs);
+training-only encoders have exactly zero influence on a plan."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import mpc
+from zonojax import sensitivity as sens
+from zonojax.models import load_pretrained
+
+CFG = mpc.MPCConfig()
+H = 1e-2  # finite-difference step (m, or relative scale for modules)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return sens.example_problem(load_pretrained("ppn", "univ"), load_pretrained("esn", "univ"))
+
+
+def _flat(p, cfg=CFG):
+    o = sens.outputs(p, cfg)
+    return np.concatenate([np.asarray(o.u0), [float(o.clearance)]])
+
+
+def _close(jac, fd):
+    # Tolerance: 5 % of the largest derivative plus 0.05 absolute; the solver stops at a
+    # tolerance, so re-solved finite differences carry O(tol / h) noise.
+    np.testing.assert_allclose(jac, fd, atol=0.05 * (1 + float(np.max(np.abs(fd)))))
+
+
+def test_finite_difference_helper_on_closed_form():
+    f = lambda x: np.array([np.sin(x[0]) * x[1], x[0] ** 2])
+    x = np.array([0.3, -1.2])
+    want = np.array([[np.cos(0.3) * -1.2, np.sin(0.3)], [0.6, 0.0]])
+    np.testing.assert_allclose(sens.finite_difference(f, x, 1e-5), want, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_goal_and_pedestrian_derivatives_match_finite_differences(problem):
+    sol = mpc.solve(problem, CFG)
+    assert int(sol.status) in (0, 1)  # a solved plan: the derivative is that of a KKT point
+    jg = np.asarray(sens.goal_sensitivity(problem, CFG))
+    assert jg.shape == (3, 2) and np.all(np.isfinite(jg))
+    fd_g = sens.finite_difference(
+        lambda g: _flat(problem.replace(goal=jnp.asarray(g, problem.goal.dtype))),
+        np.asarray(problem.goal), H)
+    _close(jg, fd_g)
+    assert np.abs(jg[:2]).max() > 1e-3  # the goal does move the first step
+
+    jp = np.asarray(sens.pedestrian_sensitivity(problem, CFG))
+    assert jp.shape == (3, problem.ped_history.shape[0], 2)
+    np.testing.assert_array_equal(jp[:, 3:], 0.0)  # the masked slot has no influence
+    fd_p = sens.finite_difference(
+        lambda s: _flat(problem.replace(
+            ped_history=problem.ped_history.at[:3].add(
+                jnp.asarray(s, problem.ped_history.dtype)[:, None, :]))),
+        np.zeros((3, 2)), H)
+    _close(jp[:, :3], fd_p)
+
+
+@pytest.mark.slow
+def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
+    layers = {f"{n}.{m}": np.asarray(v) for (n, m), v in sens.layer_sensitivity(problem, CFG).items()}
+    # posterior encoders (training only); PPN's E_end also encodes the predicted endpoint
+    for unused in ("ppn.E_latent", "esn.E_traj", "esn.E_latent"):
+        np.testing.assert_array_equal(layers[unused], 0.0, err_msg=unused)
+    used = [k for k in layers if np.abs(layers[k][:2]).max() > 1e-4]
+    assert "esn.D_latent" in used and "ppn.P_future" in used
+    check = max(layers, key=lambda k: np.abs(layers[k][:2]).max())
+    net, mod = check.split(".")
+
+    def scaled(e):
+        key = f"{net}_params"
+        inner = dict(getattr(problem, key)["params"])
+        inner[mod] = jax.tree_util.tree_map(lambda a: a * (1 + e), inner[mod])
+        return _flat(problem.replace(**{key: {"params": inner}}))
+
+    _close(layers[check], (scaled(H) - scaled(-H)) / (2 * H))
+
+
+@pytest.mark.slow
+def test_weight_sensitivity_matches_resolving(problem):
+    """d plan / d W1, W2 (forward mode through ``cost_scale``) against re-solving with the
+    weights moved by +-0.01, in float64 with tight solver tolerances (float32 re-solves
+    carry O(tol / h) noise that swamps these derivatives). In the study's scenario and in
+    its pedestrian-free far-goal variant the plan is nearly insensitive to the weights
+    (the heading term can be met exactly or the inputs sit on their bounds): both methods
+    must agree on that to 3e-3 per unit weight and give finite values."""
+    cfg = mpc.MPCConfig(tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
+    with jax.enable_x64(True):
+        f64 = lambda t: jax.tree_util.tree_map(
+            lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t)
+        prob = f64(problem)
+        free = prob.replace(goal=jnp.array([10.0, 10.0]), ped_mask=jnp.zeros_like(prob.ped_mask))
+        for q in (prob, free):
+            w = sens.weight_sensitivity(q, cfg)
+            for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
+                up = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) + 0.01}))
+                dn = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) - 0.01}))
+                assert int(up.status) == int(dn.status) == mpc.SOLVED
+                fd = (np.asarray(up.u) - np.asarray(dn.u)) / 0.02
+                assert w[name]["u"].shape == (cfg.horizon, 2)
+                assert np.all(np.isfinite(w[name]["u"])) and np.all(np.isfinite(w[name]["outputs"][:2]))
+                np.testing.assert_allclose(w[name]["u"], fd, atol=3e-3)
+
+
+@pytest.mark.slow
+def test_heatmap_values_equal_direct_solves(problem):
+    xs, ys = np.array([1.5, 3.5]), np.array([4.5])
+    hm = sens.heatmap(problem, CFG, 0, xs, ys)
+    for key in ("u_f", "u_dtheta", "clearance", "grad_norm", "status"):
+        assert hm[key].shape == (1, 2)
+    assert np.all(np.isfinite(hm["u_f"])) and np.all(np.isfinite(hm["grad_norm"]))
+    for j, x in enumerate(xs):
+        hist = problem.ped_history.at[0].set(jnp.broadcast_to(jnp.array([x, 4.5]), (8, 2)))
+        want = _flat(problem.replace(ped_history=hist))
+        np.testing.assert_allclose([hm["u_f"][0, j], hm["u_dtheta"][0, j],
+                                    hm["clearance"][0, j]], want, atol=1e-4)

@@ -201,3 +201,23 @@ def test_sensitivities_match_finite_differences(nets):
         dn = mpc.solve(prob.replace(**{field: base - eps * e}), CFG).u
         fd = (up - dn) / (2 * eps)
         np.testing.assert_allclose(du, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))
+
+
+def test_first_step_velocity_bound_kept_exactly_even_when_infeasible(nets):
+    """Whatever the status, the applied first step keeps v_1 within the LIP bounds (+ the
+    solver's 0.02 m/s slack) for any v_0 in them (checked with zonojax.lip.step), so a
+    closed loop cannot run away."""
+    pp, ep = nets
+    rng = np.random.default_rng(11)
+    probs = []
+    for v0 in np.linspace(CFG.lip.v_bounds[0], CFG.lip.v_bounds[1], 6):
+        # a dense crowd right around the robot: mostly infeasible
+        prob = mpc.random_problem(rng, pp, ep, 8, P, goal=(10.0, 5.0))
+        probs.append(prob.replace(x0=prob.x0.at[2].set(v0)))
+    batch = mpc.stack_problems(probs)
+    sols = mpc.solve_batch(batch, CFG)
+    for i, prob in enumerate(probs):
+        x1 = lip.step(CFG.lip, prob.x0, sols.u[i, 0])
+        lo, hi = CFG.lip.v_bounds
+        assert lo - 0.02 - 1e-5 <= float(x1[2]) <= hi + 0.02 + 1e-5, (i, int(sols.status[i]),
+                                                                      float(x1[2]))

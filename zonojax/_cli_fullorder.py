@@ -36,6 +36,17 @@ def register(subparsers) -> None:
         default=None,
         help="optional .npy of LIP states (trials or 1, steps + 1, 4) to track instead of random plans",
     )
+    p.add_argument(
+        "--plan-source",
+        choices=("random", "esn-mpc"),
+        default="random",
+        help="random LIP plans, or the executed plans of ESN-MPC navigating a simulated crowd",
+    )
+    p.add_argument("--pedestrians", type=int, default=15, help="crowd size for --plan-source esn-mpc")
+    p.add_argument("--crowd", default="sgan", choices=("sgan", "social_force", "constant_velocity"),
+                   help="crowd model for --plan-source esn-mpc")
+    p.add_argument("--v-max", type=float, default=0.6,
+                   help="ESN-MPC sagittal velocity cap for --plan-source esn-mpc, m/s")
     p.add_argument("--no-push", action="store_true", help="disable the random pushes")
     p.add_argument(
         "--digit-model", type=Path, default=None, help="digit-v3.xml (else $ZONOJAX_DIGIT_MODEL)"
@@ -69,7 +80,14 @@ def run(args) -> int:
     t0 = time.perf_counter()
     sim = make_sim(path)
     key = jax.random.PRNGKey(args.seed)
-    if args.plan is not None:
+    if args.plan is not None and args.plan_source != "random":
+        raise ValueError("--plan and --plan-source esn-mpc are exclusive")
+    if args.plan_source == "esn-mpc":
+        from zonojax.fullorder._plans import esn_mpc_plans
+
+        plans, _ = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
+                                 crowd=args.crowd, v_max=args.v_max, seed=args.seed)
+    elif args.plan is not None:
         plans = np.load(args.plan)
         if plans.ndim == 2:
             plans = plans[None]
@@ -96,6 +114,7 @@ def run(args) -> int:
     metrics = tracking_metrics(res)
     metrics.update(
         steps=int(plans.shape[1] - 1),
+        plan_source=args.plan_source if args.plan is None else str(args.plan),
         speed_mps=args.speed,
         max_turn_deg=args.max_turn_deg,
         backend=backend,

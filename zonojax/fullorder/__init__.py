@@ -23,6 +23,7 @@ from zonojax.fullorder._model import (
     load_spec,
     resolve_model_path,
 )
+from zonojax.fullorder._plans import esn_mpc_plans, to_start_frame
 from zonojax.fullorder._sim import (
     Sim,
     TrialConfig,
@@ -35,6 +36,8 @@ from zonojax.fullorder._sim import (
 )
 
 __all__ = [
+    "esn_mpc_plans",
+    "to_start_frame",
     "ENV_VAR",
     "KEPT_PAIRS",
     "Command",

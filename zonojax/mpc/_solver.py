@@ -271,6 +271,13 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     m = n_vel + n_cont + p_max * n
     lb = jnp.tile(jnp.asarray(lip.u_lower, dt), n)
     ub = jnp.tile(jnp.asarray(lip.u_upper, dt), n)
+    # The first step's velocity bound is also a box on u_f0 given v0, kept exactly by the
+    # projection: no returned plan (solved, infeasible or least-violating) takes the robot
+    # more than _V_SLACK outside [v_min, v_max], past which the LIP cannot recover within
+    # the input box. Widened by _V_SLACK so that it stays inactive while the multipliers do
+    # their job (a duplicate active constraint slows the augmented Lagrangian down).
+    lo0, hi0 = _first_foot_box(lip, ctx.x0[2], _V_SLACK)
+    lb, ub = lb.at[0].set(lo0.astype(dt)), ub.at[0].set(hi0.astype(dt))
     soft = config.ped_penalty is not None
     is_coll = jnp.arange(m) >= n_vel + n_cont
     hard = ~is_coll if soft else jnp.ones((m,), bool)
@@ -350,6 +357,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         # the pedestrian constraints depend on u_f0 only: scan it on a grid and start from
         # the least-violating value nearest the initial guess
         grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points, dtype=dt)
+        grid = jnp.clip(grid, lb[0], ub[0])
         gcoll = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(grid)
         gviol = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gcoll, -1.0), axis=(1, 2),
                         initial=-1.0)
@@ -414,7 +422,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         evals = evals + jnp.maximum(0.0, -jnp.min(evals))
         gfree = jnp.where(free, grad, 0.0)
         gv = evecs.T @ gfree
-        width = ub - lb
+        width = jnp.maximum(ub - lb, 1e-6)
         trust = jnp.asarray(np.concatenate([[_TRUST_S], np.full(2 * n - 1, _TRUST)]), dt)
 
         def direction(mu, radius):  # damped projected Newton step in a box trust region
@@ -523,6 +531,24 @@ def _finish(ctx, config, problem, u, status, st, lam_hat, converged):
     return Solution(u=u, x=xs, ego_zonotopes=Zonotope(geo.ego_center, geo.ego_gens),
                     ped_zonotopes=Zonotope(geo.ped_center, geo.ped_gens), multipliers=mult,
                     status=status, stats=stats)
+
+
+_V_SLACK = 0.02  # m/s
+
+
+def _first_foot_box(lip, v0, slack=0.0):
+    """``[lo, hi]`` of ``u_f0`` that keeps ``v_1 = cosh(wT) v0 - w sinh(wT) u_f0`` within
+    ``lip.v_bounds`` widened by ``slack`` and ``u_f0`` within its own bounds. Empty only
+    when ``v0`` is already outside the recoverable range; then the braking foot (closest to
+    ``v_1 = 0``)."""
+    wt = lip.omega * lip.step_time
+    c, k = math.cosh(wt), lip.omega * math.sinh(wt)
+    v0 = jnp.where(jnp.isfinite(v0), v0, 0.0)
+    lo = jnp.maximum(lip.u_f_bounds[0], (c * v0 - lip.v_bounds[1] - slack) / k)
+    hi = jnp.minimum(lip.u_f_bounds[1], (c * v0 - lip.v_bounds[0] + slack) / k)
+    brake = jnp.clip(c * v0 / k, *lip.u_f_bounds)
+    empty = lo > hi
+    return jnp.where(empty, brake, lo), jnp.where(empty, brake, hi)
 
 
 def _steady_foot(lip, v):

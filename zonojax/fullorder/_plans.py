@@ -1,0 +1,54 @@
+"""ESN-MPC plans for the full-order robot: the navigation closed loop's LIP trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def to_start_frame(states) -> np.ndarray:
+    """``(B, T + 1, 4)`` global LIP states ``(x, y, v, theta)`` -> the same trajectories in
+    each one's start frame (first state at the origin, heading 0), which is what
+    :func:`zonojax.fullorder.run_trials` expects (it moves them onto the robot)."""
+    s = np.asarray(states, np.float64)
+    if s.ndim != 3 or s.shape[-1] != 4:
+        raise ValueError(f"states must be (trials, steps + 1, 4), got {s.shape}")
+    p0, th0 = s[:, :1, :2], s[:, :1, 3]
+    c, sn = np.cos(th0)[..., None], np.sin(th0)[..., None]
+    d = s[..., :2] - p0
+    x = c[..., 0] * d[..., 0] + sn[..., 0] * d[..., 1]
+    y = -sn[..., 0] * d[..., 0] + c[..., 0] * d[..., 1]
+    return np.stack([x, y, s[..., 2], s[..., 3] - th0], -1).astype(np.float32)
+
+
+def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: str = "sgan",
+                  holdout: str = "univ", v_max: float = 0.6, seed: int = 0,
+                  progress: bool = True):
+    """Run ``n_trials`` closed-loop ESN-MPC navigation trials (``zonojax.sim``: the paper's
+    arena, ``pedestrians`` of the ``crowd`` model, shipped ``holdout`` weights) for
+    ``steps`` steps and return ``(plans, result)``: the robot's executed LIP states
+    ``(n_trials, steps + 1, 4)`` in their start frames, and the navigation result.
+
+    ``v_max`` (m/s) caps the planner's sagittal velocity (the LIP bound, 1.0 m/s in the
+    paper) at what the full-order walking controller is validated for. Keep ``steps`` short
+    enough that the robot does not reach the goal (it stops there): 25 steps (10 s) cover
+    at most 10 m of the >= 10 m from any start to the goal.
+    """
+    import dataclasses
+
+    import jax
+
+    from zonojax import lip, mpc
+    from zonojax._cli_navigate import make_crowd
+    from zonojax.models import load_pretrained
+    from zonojax.sim import env as E
+    from zonojax.sim import evaluate as V
+
+    base = lip.LIPParams()
+    params = dataclasses.replace(base, v_bounds=(base.v_bounds[0], float(v_max)))
+    cfg = mpc.MPCConfig(lip=params)
+    env = E.EnvConfig(n_pedestrians=pedestrians, n_steps=steps, lip=params)
+    planner = V.esn_mpc(load_pretrained("ppn", holdout), load_pretrained("esn", holdout),
+                        config=cfg)
+    res = V.run_trials(env, make_crowd(crowd, holdout), planner, jax.random.PRNGKey(seed),
+                       n_trials, progress=progress, label="[esn-mpc plans] ")
+    return to_start_frame(np.asarray(res.trajectory.robot)), res

@@ -65,8 +65,8 @@ def main(argv=None) -> int:
     h = 1e-2
     jp = np.asarray(sens.pedestrian_sensitivity(problem, cfg))  # (3, P, 2)
     fd_p = sens.finite_difference(
-        lambda s: flat(problem.replace(ped_history=problem.ped_history
-                                       + jnp.asarray(s, jnp.float32)[:, None, :])),
+        lambda s: flat(problem.replace(ped_history=problem.ped_history.at[:3].add(
+            jnp.asarray(s, jnp.float32)[:, None, :]))),
         np.zeros((3, 2)), h)
     jg = np.asarray(sens.goal_sensitivity(problem, cfg))
     fd_g = sens.finite_difference(

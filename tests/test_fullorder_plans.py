@@ -1,0 +1,41 @@
+"""ESN-MPC plans for the full-order robot: frame change and the closed-loop source."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import lip
+from zonojax.fullorder import to_start_frame
+
+
+def test_start_frame_equals_rollout_from_origin():
+    """The LIP is invariant under rigid motions: a rollout from any pose, moved to its start
+    frame, is the same inputs' rollout from the origin at heading 0."""
+    params = lip.LIPParams()
+    rng = np.random.default_rng(0)
+    us = jnp.asarray(rng.uniform(params.u_lower, params.u_upper, (6, 2)), jnp.float32)
+    x0 = jnp.array([3.0, -2.0, 0.4, 2.5])
+    moved = to_start_frame(np.asarray(lip.rollout(params, x0, us))[None])[0]
+    ref = np.asarray(lip.rollout(params, jnp.array([0.0, 0.0, 0.4, 0.0]), us))
+    np.testing.assert_allclose(moved, ref, atol=1e-5)
+
+
+def test_start_frame_rejects_bad_shape():
+    with pytest.raises(ValueError, match="trials, steps"):
+        to_start_frame(np.zeros((5, 4)))
+
+
+@pytest.mark.slow
+def test_esn_mpc_plans_are_lip_trajectories_within_bounds():
+    from zonojax.fullorder import esn_mpc_plans
+
+    plans, res = esn_mpc_plans(2, 6, pedestrians=5, v_max=0.6, progress=False)
+    assert plans.shape == (2, 7, 4)
+    np.testing.assert_allclose(plans[:, 0], 0.0, atol=1e-6)
+    params = lip.LIPParams(v_bounds=(-0.1, 0.6))
+    for i in range(2):  # each step is a LIP step of the recorded input
+        x = plans[i]
+        for t in range(6):
+            want = lip.step(params, jnp.asarray(x[t]), res.trajectory.u[i, t])
+            np.testing.assert_allclose(x[t + 1], want, atol=1e-4)
+    assert plans[..., 2].max() <= 0.6 + 0.02 + 1e-5 and plans[..., 2].min() >= -0.12 - 1e-5

@@ -1,9 +1,12 @@
-"""Paper figure ``fig:full_body``: full-order Digit tracking a ROM plan.
+"""Paper figure ``fig:full_body``: full-order Digit tracking the ESN-MPC plan.
 
-    python experiments/fig_full_body.py --trials 4 --steps 25 --out figs/
-    python experiments/fig_full_body.py --from figs/full_order_trials.npz --out figs/
+    python experiments/fig_full_body.py [--trials 4] [--steps 25] [--out figures/]
+    python experiments/fig_full_body.py --plan-source random      # random LIP plans instead
+    python experiments/fig_full_body.py --from figures/full_order_trials.npz --out figures/
 
-The first form runs trials (``zonojax full-order``); the second redraws from a saved run.
+The first form runs trials (``zonojax full-order --plan-source esn-mpc``: ESN-MPC navigates
+15 SGAN pedestrians and Digit tracks the executed plan; other ``full-order`` options pass
+through); the last redraws from a saved run. Needs ``$ZONOJAX_DIGIT_MODEL``.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ def main(argv=None):
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--from", dest="src", type=Path, default=None)
-    ap.add_argument("--out", type=Path, default=Path("figs"))
+    ap.add_argument("--out", type=Path, default=Path("figures"))
+    ap.add_argument("--plan-source", default="esn-mpc", choices=("esn-mpc", "random"))
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--trial", type=int, default=None)
@@ -35,6 +39,8 @@ def main(argv=None):
                 str(args.steps),
                 "--out",
                 str(args.out),
+                "--plan-source",
+                args.plan_source,
                 *rest,
             ]
         )

@@ -87,17 +87,18 @@ def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
 def test_weight_sensitivity_matches_resolving(problem):
     """d plan / d W1, W2 (forward mode through ``cost_scale``) against re-solving with the
     weights moved by +-0.01, in float64 with tight solver tolerances (float32 re-solves
-    carry O(tol / h) noise that swamps these derivatives). In the study's scenario and in
-    its pedestrian-free far-goal variant the plan is nearly insensitive to the weights
-    (the heading term can be met exactly or the inputs sit on their bounds): both methods
-    must agree on that to 3e-3 per unit weight and give finite values."""
+    carry O(tol / h) noise that swamps these derivatives). In the study's scenario the plan
+    is nearly insensitive to the weights (the heading term is met exactly, the rest is
+    pinned by active constraints): both methods must agree on that to 3e-3 per unit weight.
+    (The pedestrian-free far-goal variant sits next to a switch between two local optima
+    under a 0.01 change of W1, where central differences are meaningless; the study reports
+    it, the test does not use it.)"""
     cfg = mpc.MPCConfig(tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
     with jax.enable_x64(True):
         f64 = lambda t: jax.tree_util.tree_map(
             lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t)
         prob = f64(problem)
-        free = prob.replace(goal=jnp.array([10.0, 10.0]), ped_mask=jnp.zeros_like(prob.ped_mask))
-        for q in (prob, free):
+        for q in (prob,):
             w = sens.weight_sensitivity(q, cfg)
             for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
                 up = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) + 0.01}))

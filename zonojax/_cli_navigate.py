@@ -41,6 +41,12 @@ def register(sub) -> None:
                    help="which shipped weights (trained without this scene)")
     p.add_argument("--capacity", type=int, default=30,
                    help="pedestrians the planner takes (nearest sensed first)")
+    p.add_argument("--ped-penalty", type=float, default=None,
+                   help="ESN-MPC: soften the pedestrian constraints with this quadratic penalty "
+                        "(the authors used 100); default hard constraints")
+    p.add_argument("--safety-margin", type=float, default=0.0,
+                   help="ESN-MPC: required margin (m) of a pedestrian centre outside the "
+                        "Minkowski sum")
     p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
     p.add_argument("--chunk", type=int, default=10, help="steps per compiled scan chunk")
     p.add_argument("--timing-steps", type=int, default=3,
@@ -60,7 +66,11 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def make_planner(name: str, holdout: str = "univ", capacity: int = 30):
+def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
+                 ped_penalty: float | None = None, safety_margin: float = 0.0):
+    """A planner by name. ``ped_penalty`` / ``safety_margin`` go to ESN-MPC's
+    :class:`zonojax.mpc.MPCConfig` (``None`` = hard pedestrian constraints, the default;
+    the authors softened them with a penalty of 100)."""
     from zonojax.sim import evaluate as V
 
     if name == "social_force_robot":
@@ -72,7 +82,10 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30):
 
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
-        return V.esn_mpc(ppn, esn, capacity=capacity, coupled=name == "esn_mpc")
+        from zonojax import mpc
+
+        cfg = mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin)
+        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=name == "esn_mpc")
     raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
 
 
@@ -141,7 +154,8 @@ def run(args) -> int:
     for crowd_name in args.crowd:
         crowd = make_crowd(crowd_name, args.holdout)
         for pl_name in planners:
-            planner = make_planner(pl_name, args.holdout, args.capacity)
+            planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
+                                   args.safety_margin)
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -193,7 +207,8 @@ def run(args) -> int:
     out = {"results": [{k: v for k, v in e.items()} for e in entries],
            "config": {k: getattr(args, k) for k in ("pedestrians", "trials", "crowd", "seed",
                                                      "steps", "holdout", "capacity",
-                                                     "safety_distance")},
+                                                     "safety_distance", "ped_penalty",
+                                                     "safety_margin")},
            "planners": planners, "machine": _machine(), "total_s": total}
     if args.json:
         _write_json(args.json, out)
@@ -277,7 +292,8 @@ def run_replay(args) -> int:
         files = split_files(args.data_dir, h, "test")
         for pl_name in planners:
             try:
-                planner = make_planner(pl_name, h, args.capacity)  # weights trained without h
+                planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
+                                       args.safety_margin)  # weights trained without h
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
                 rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,

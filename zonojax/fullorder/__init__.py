@@ -36,8 +36,6 @@ from zonojax.fullorder._sim import (
 )
 
 __all__ = [
-    "esn_mpc_plans",
-    "to_start_frame",
     "ENV_VAR",
     "KEPT_PAIRS",
     "Command",
@@ -53,6 +51,7 @@ __all__ = [
     "alip_placement",
     "control",
     "default_plans",
+    "esn_mpc_plans",
     "foot_jacobian",
     "foot_pose",
     "ik",
@@ -68,5 +67,6 @@ __all__ = [
     "run_standing",
     "run_trials",
     "standing_qpos",
+    "to_start_frame",
     "tracking_metrics",
 ]

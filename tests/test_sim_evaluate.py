@@ -217,12 +217,14 @@ def test_navigate_cli_json_and_figures(tmp_path):
             assert k in e
         assert e["solve_hz_median"] > 0
     assert (out / "results.png").stat().st_size > 0 and (out / "frames.png").stat().st_size > 0
+    assert json.loads(js.read_text())["config"]["ped_penalty"] == 100.0  # the authors' default
 
 
 def test_navigate_cli_bad_input():
     from zonojax.cli import main
 
     assert main(["navigate", "--trials", "0"]) == 2
+    assert main(["navigate", "--ped-penalty", "0"]) == 2
 
 
 @pytest.mark.slow

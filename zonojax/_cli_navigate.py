@@ -2,9 +2,11 @@
 figures, baselines, and real-crowd replay.
 
 With no arguments it runs the paper's set-up on the built-in environment (14 x 14 m, goal
-(10, 10), 5 / 15 / 30 pedestrians, Social-GAN crowd, ESN-MPC with the shipped UNIV weights),
-4 trials per crowd size so that it finishes in about two minutes on a 2-core CPU, and prints
-the results table; ``--trials 10`` is the paper's protocol.
+(10, 10), 5 / 15 / 30 pedestrians, Social-GAN crowd, ESN-MPC with the shipped UNIV weights
+and the pedestrian constraints softened by the authors' penalty of 100), 4 trials per crowd
+size so that it finishes in about a minute on a 2-core CPU, and prints the results table;
+``--trials 10`` is the paper's protocol, ``--hard-constraints`` the augmented-Lagrangian
+hard pedestrian constraints.
 """
 
 from __future__ import annotations
@@ -41,9 +43,11 @@ def register(sub) -> None:
                    help="which shipped weights (trained without this scene)")
     p.add_argument("--capacity", type=int, default=30,
                    help="pedestrians the planner takes (nearest sensed first)")
-    p.add_argument("--ped-penalty", type=float, default=None,
-                   help="ESN-MPC: soften the pedestrian constraints with this quadratic penalty "
-                        "(the authors used 100); default hard constraints")
+    p.add_argument("--ped-penalty", type=float, default=100.0,
+                   help="ESN-MPC: the pedestrian constraints are softened by this quadratic "
+                        "penalty, as the authors did (default 100)")
+    p.add_argument("--hard-constraints", action="store_true",
+                   help="ESN-MPC: hard pedestrian constraints (augmented Lagrangian) instead")
     p.add_argument("--safety-margin", type=float, default=0.0,
                    help="ESN-MPC: required margin (m) of a pedestrian centre outside the "
                         "Minkowski sum")
@@ -133,6 +137,10 @@ def run(args) -> int:
         raise ValueError("--trials must be >= 1")
     if any(n < 0 for n in args.pedestrians):
         raise ValueError("--pedestrians must be >= 0")
+    if args.hard_constraints:
+        args.ped_penalty = None
+    elif args.ped_penalty is not None and not args.ped_penalty > 0:
+        raise ValueError("--ped-penalty must be > 0 (or use --hard-constraints)")
     if args.replay is not None:
         return run_replay(args)
     import jax

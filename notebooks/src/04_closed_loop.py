@@ -23,10 +23,10 @@ from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
-TRIALS, STEPS = (2, 40) if SMALL else (10, 100)
+TRIALS, STEPS = (2, 30) if SMALL else (10, 100)
 CROWDS = ["sgan", "constant_velocity"] if SMALL else ["sgan", "social_force", "constant_velocity"]
-SIZES = [5, 15] if SMALL else [5, 15, 30]
-planner = make_planner("esn_mpc", "univ")
+SIZES = [10] if SMALL else [5, 15, 30]
+planner = make_planner("esn_mpc", "univ", ped_penalty=100.0)  # as `zonojax navigate`
 out = tempfile.mkdtemp()
 
 groups, runs = [], {}

@@ -79,3 +79,16 @@ def test_replay_closed_loop_runs(scene):
     assert np.allclose(res.trajectory.robot[:, 0, :2], tr.real_paths[:, 0], atol=1e-5)
     s = R.summarize_replay(per)
     assert s["trials"] == 6 and 0.0 <= s["success_rate"] <= 1.0
+
+
+def test_replay_errors_when_the_batch_stopped_early():
+    """Every robot arrived before the longest horizon: they stay at their last position."""
+    rng = np.random.default_rng(1)
+    robot = rng.normal(size=(2, 6, 2))
+    real = rng.normal(size=(2, 10, 2))
+    h = np.array([9, 3])
+    ade, fde = R.replay_errors(robot, real, h)
+    for i in range(2):
+        pos = [robot[i, min(t, 5)] for t in range(h[i] + 1)]
+        e = [np.hypot(*(p - real[i, t])) for t, p in enumerate(pos)]
+        assert np.isclose(ade[i], sum(e) / len(e)) and np.isclose(fde[i], e[-1])

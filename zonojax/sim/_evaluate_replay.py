@@ -170,7 +170,13 @@ def replay_trials(scene, env: EnvConfig, config: ReplayConfig = ReplayConfig(),
 
 def replay_errors(robot_xy: np.ndarray, real_paths: np.ndarray, horizons: np.ndarray):
     """``(ade (B,), fde (B,))`` of robot positions ``(B, T + 1, 2)`` against the real paths,
-    over instants ``0..H`` of each trial."""
+    over instants ``0..H`` of each trial. A batch that stopped early (every robot arrived)
+    has fewer instants than the longest ``H``: the robots stayed where they arrived, so
+    their last position is repeated."""
+    need = int(np.max(horizons)) + 1
+    if robot_xy.shape[1] < need:
+        pad = np.repeat(robot_xy[:, -1:], need - robot_xy.shape[1], axis=1)
+        robot_xy = np.concatenate([robot_xy, pad], axis=1)
     err = np.linalg.norm(robot_xy - real_paths[:, :robot_xy.shape[1]], axis=-1)
     t = np.arange(err.shape[1])[None, :]
     inside = t <= horizons[:, None]

@@ -9,21 +9,14 @@ from __future__ import annotations
 
 import json
 
+from zonojax._cli_common import model_parsers
+
 HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
-
-
-def _model_parsers(sub, parent: str, help_text: str):
-    """The sub-parsers action of ``zonojax <parent>``, created on first use."""
-    if parent not in sub.choices:
-        p = sub.add_parser(parent, help=help_text)
-        p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
-        p._zonojax_models = p.add_subparsers(dest="model", metavar="MODEL")
-    return sub.choices[parent]._zonojax_models
 
 
 def register(sub) -> None:
     for net, what in (("ppn", "PPN (pedestrian prediction)"), ("esn", "ESN (ego social)")):
-        p = _model_parsers(sub, "train", "train a model").add_parser(
+        p = model_parsers(sub, "train", "train a model").add_parser(
             net, help=f"train {what} zonotope network on ETH/UCY (leave-one-out)")
         p.set_defaults(net=net, func=run_train)
         p.add_argument("--holdout", required=True, choices=HOLDOUTS)
@@ -41,7 +34,7 @@ def register(sub) -> None:
                            help="weights root holding ppn/<holdout> (default: --out-dir)")
         p.add_argument("--json", default=None, help="write the weight card here too")
 
-        e = _model_parsers(sub, "eval", "evaluate a model").add_parser(
+        e = model_parsers(sub, "eval", "evaluate a model").add_parser(
             net, help=f"evaluate {what} on a holdout's test split")
         e.set_defaults(net=net, func=run_eval)
         e.add_argument("--holdout", required=True, choices=HOLDOUTS)

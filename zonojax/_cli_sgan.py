@@ -10,6 +10,8 @@ import json
 import platform
 import time
 
+from zonojax._cli_common import model_parsers
+
 PUBLISHED = {
     # Gupta et al. 2018, Table 1: ADE / FDE (m), 8 observed / 12 predicted, best of 20.
     "source": "Gupta et al., Social GAN, CVPR 2018, Table 1 (t_pred = 12, 4.8 s)",
@@ -23,17 +25,8 @@ PUBLISHED = {
 SUBSET_SCENES = 24
 
 
-def _model_parsers(sub, parent: str, help_text: str):
-    """The sub-parsers action of ``zonojax <parent>``, created on first use."""
-    if parent not in sub.choices:
-        p = sub.add_parser(parent, help=help_text)
-        p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
-        p._zonojax_models = p.add_subparsers(dest="model", metavar="MODEL")
-    return sub.choices[parent]._zonojax_models
-
-
 def register(sub) -> None:
-    tr = _model_parsers(sub, "train", "train a model").add_parser(
+    tr = model_parsers(sub, "train", "train a model").add_parser(
         "sgan", help="train our Social-GAN crowd model on ETH/UCY (leave-one-out)")
     tr.add_argument("--holdout", required=True, help="held-out dataset (eth hotel univ zara1 zara2)")
     tr.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
@@ -49,7 +42,7 @@ def register(sub) -> None:
     tr.add_argument("--json", default=None, help="also write the card here")
     tr.set_defaults(func=run_train)
 
-    ev = _model_parsers(sub, "eval", "evaluate a model").add_parser(
+    ev = model_parsers(sub, "eval", "evaluate a model").add_parser(
         "sgan", help="best-of-20 ADE/FDE (8 obs / 12 pred) of SGAN vs constant velocity")
     ev.add_argument("--holdout", required=True)
     ev.add_argument("--data-dir", default=None)

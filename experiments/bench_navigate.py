@@ -30,9 +30,10 @@ def main() -> None:
     p.add_argument("--json", default=None)
     a = p.parse_args()
 
-    from zonojax._cli_navigate import _machine, make_crowd, make_planner
+    from zonojax._cli_navigate import _machine
     from zonojax.sim import env as E
     from zonojax.sim import evaluate as V
+    from zonojax.sim.evaluate import make_crowd, make_planner
 
     crowd = make_crowd(a.crowd)
     planner = make_planner(a.planner)

@@ -85,11 +85,7 @@ def main(argv=None) -> int:
     eps = 1e-2
 
     def scaled(e):
-        tree = problem.ppn_params if net == "ppn" else problem.esn_params
-        inner = dict(tree["params"])
-        inner[mod] = jax.tree_util.tree_map(lambda a: a * (1 + e), inner[mod])
-        key = "ppn_params" if net == "ppn" else "esn_params"
-        return flat(problem.replace(**{key: {"params": inner}}))
+        return flat(sens.scale_module(problem, net, mod, 1 + e))
 
     fd_l = (scaled(eps) - scaled(-eps)) / (2 * eps)
     report["layers"] = {k: v.tolist() for k, v in layers.items()}
@@ -106,9 +102,7 @@ def main(argv=None) -> int:
     report["weights"] = {}
     cfg64 = dataclasses.replace(cfg, tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
     with jax.enable_x64(True):
-        prob64 = jax.tree_util.tree_map(
-            lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
-            problem)
+        prob64 = sens.as_float64(problem)
         far = prob64.replace(goal=jnp.array([10.0, 10.0]), ped_mask=jnp.zeros_like(prob64.ped_mask))
         for label, prob in (("crowd", prob64), ("free", far)):
             w = sens.weight_sensitivity(prob, cfg64)

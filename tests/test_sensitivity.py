@@ -75,10 +75,7 @@ def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
     net, mod = check.split(".")
 
     def scaled(e):
-        key = f"{net}_params"
-        inner = dict(getattr(problem, key)["params"])
-        inner[mod] = jax.tree_util.tree_map(lambda a: a * (1 + e), inner[mod])
-        return _flat(problem.replace(**{key: {"params": inner}}))
+        return _flat(sens.scale_module(problem, net, mod, 1 + e))
 
     _close(layers[check], (scaled(H) - scaled(-H)) / (2 * H))
 
@@ -95,19 +92,16 @@ def test_weight_sensitivity_matches_resolving(problem):
     it, the test does not use it.)"""
     cfg = mpc.MPCConfig(tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
     with jax.enable_x64(True):
-        f64 = lambda t: jax.tree_util.tree_map(
-            lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a, t)
-        prob = f64(problem)
-        for q in (prob,):
-            w = sens.weight_sensitivity(q, cfg)
-            for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
-                up = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) + 0.01}))
-                dn = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) - 0.01}))
-                assert int(up.status) == int(dn.status) == mpc.SOLVED
-                fd = (np.asarray(up.u) - np.asarray(dn.u)) / 0.02
-                assert w[name]["u"].shape == (cfg.horizon, 2)
-                assert np.all(np.isfinite(w[name]["u"])) and np.all(np.isfinite(w[name]["outputs"][:2]))
-                np.testing.assert_allclose(w[name]["u"], fd, atol=3e-3)
+        q = sens.as_float64(problem)
+        w = sens.weight_sensitivity(q, cfg)
+        for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
+            up = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) + 0.01}))
+            dn = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) - 0.01}))
+            assert int(up.status) == int(dn.status) == mpc.SOLVED
+            fd = (np.asarray(up.u) - np.asarray(dn.u)) / 0.02
+            assert w[name]["u"].shape == (cfg.horizon, 2)
+            assert np.all(np.isfinite(w[name]["u"])) and np.all(np.isfinite(w[name]["outputs"][:2]))
+            np.testing.assert_allclose(w[name]["u"], fd, atol=3e-3)
 
 
 @pytest.mark.slow

@@ -115,8 +115,6 @@ def run(args) -> int:
     metrics.update(
         steps=int(plans.shape[1] - 1),
         plan_source=args.plan_source if args.plan is None else str(args.plan),
-        speed_mps=args.speed,
-        max_turn_deg=args.max_turn_deg,
         backend=backend,
         device=str(jax.devices()[0]),
         seed=args.seed,
@@ -126,6 +124,10 @@ def run(args) -> int:
         wall_s=time.perf_counter() - t0,
         push_force_n=tc.push_force,
     )
+    if args.plan is None and args.plan_source == "random":
+        metrics.update(speed_mps=args.speed, max_turn_deg=args.max_turn_deg)
+    elif args.plan_source == "esn-mpc":
+        metrics.update(pedestrians=args.pedestrians, crowd=args.crowd, v_max_mps=args.v_max)
     print(json.dumps(metrics, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

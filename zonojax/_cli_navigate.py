@@ -17,9 +17,8 @@ import platform
 import sys
 import time
 
-PLANNERS = ("esn_mpc", "esn_mpc_decoupled", "lip_mpc_cv", "social_force_robot")
-BASELINES = ("lip_mpc_cv", "esn_mpc_decoupled", "social_force_robot")
-CROWDS = ("sgan", "social_force", "constant_velocity")
+from zonojax.sim._evaluate_registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
+
 HOLDOUTS = ("univ", "eth", "hotel", "zara1", "zara2")
 
 
@@ -68,42 +67,6 @@ def register(sub) -> None:
     p.add_argument("--no-gif", action="store_true", help="skip the GIF")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
-
-
-def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
-                 ped_penalty: float | None = None, safety_margin: float = 0.0):
-    """A planner by name. ``ped_penalty`` / ``safety_margin`` go to ESN-MPC's
-    :class:`zonojax.mpc.MPCConfig` (``None`` = hard pedestrian constraints, the default;
-    the authors softened them with a penalty of 100)."""
-    from zonojax.sim import evaluate as V
-
-    if name == "social_force_robot":
-        return V.social_force_robot(capacity=capacity)
-    if name == "lip_mpc_cv":
-        return V.lip_mpc_cv(capacity=capacity)
-    if name in ("esn_mpc", "esn_mpc_decoupled"):
-        from zonojax.models import load_pretrained
-
-        ppn = load_pretrained("ppn", holdout)
-        esn = load_pretrained("esn", holdout)
-        from zonojax import mpc
-
-        cfg = mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin)
-        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=name == "esn_mpc")
-    raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
-
-
-def make_crowd(name: str, holdout: str = "univ"):
-    from zonojax.sim import crowds
-    from zonojax.sim import evaluate as V
-
-    if name == "sgan":
-        params = crowds.default_params("sgan", holdout=holdout)
-    elif name in ("social_force", "constant_velocity"):
-        params = crowds.default_params(name)
-    else:
-        raise ValueError(f"unknown crowd {name!r}; expected one of {CROWDS}")
-    return V.CrowdModel(name, params, crowds.get_model(name).step)
 
 
 def _machine() -> dict:

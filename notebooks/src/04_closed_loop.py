@@ -17,7 +17,6 @@ import jax
 import numpy as np
 from IPython.display import Image, display
 
-from zonojax._cli_navigate import make_crowd, make_planner
 from zonojax.sim import _evaluate_figures as F
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
@@ -26,12 +25,12 @@ SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (2, 30) if SMALL else (10, 100)
 CROWDS = ["sgan", "constant_velocity"] if SMALL else ["sgan", "social_force", "constant_velocity"]
 SIZES = [10] if SMALL else [5, 15, 30]
-planner = make_planner("esn_mpc", "univ", ped_penalty=100.0)  # as `zonojax navigate`
+planner = V.make_planner("esn_mpc", "univ", ped_penalty=100.0)  # as `zonojax navigate`
 out = tempfile.mkdtemp()
 
 groups, runs = [], {}
 for crowd_name in CROWDS:
-    crowd = make_crowd(crowd_name)
+    crowd = V.make_crowd(crowd_name)
     for n in SIZES:
         env = E.EnvConfig(n_pedestrians=n, max_pedestrians=max(SIZES), n_steps=STEPS)
         res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(0), TRIALS,

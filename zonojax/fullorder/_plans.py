@@ -12,11 +12,10 @@ def to_start_frame(states) -> np.ndarray:
     s = np.asarray(states, np.float64)
     if s.ndim != 3 or s.shape[-1] != 4:
         raise ValueError(f"states must be (trials, steps + 1, 4), got {s.shape}")
-    p0, th0 = s[:, :1, :2], s[:, :1, 3]
-    c, sn = np.cos(th0)[..., None], np.sin(th0)[..., None]
-    d = s[..., :2] - p0
-    x = c[..., 0] * d[..., 0] + sn[..., 0] * d[..., 1]
-    y = -sn[..., 0] * d[..., 0] + c[..., 0] * d[..., 1]
+    th0 = s[:, :1, 3]
+    c, sn = np.cos(th0), np.sin(th0)
+    dx, dy = s[..., 0] - s[:, :1, 0], s[..., 1] - s[:, :1, 1]
+    x, y = c * dx + sn * dy, -sn * dx + c * dy
     return np.stack([x, y, s[..., 2], s[..., 3] - th0], -1).astype(np.float32)
 
 
@@ -38,7 +37,6 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     import jax
 
     from zonojax import lip, mpc
-    from zonojax._cli_navigate import make_crowd
     from zonojax.models import load_pretrained
     from zonojax.sim import env as E
     from zonojax.sim import evaluate as V
@@ -49,6 +47,6 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     env = E.EnvConfig(n_pedestrians=pedestrians, n_steps=steps, lip=params)
     planner = V.esn_mpc(load_pretrained("ppn", holdout), load_pretrained("esn", holdout),
                         config=cfg)
-    res = V.run_trials(env, make_crowd(crowd, holdout), planner, jax.random.PRNGKey(seed),
+    res = V.run_trials(env, V.make_crowd(crowd, holdout), planner, jax.random.PRNGKey(seed),
                        n_trials, progress=progress, label="[esn-mpc plans] ")
     return to_start_frame(np.asarray(res.trajectory.robot)), res

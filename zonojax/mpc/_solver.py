@@ -536,6 +536,12 @@ def _finish(ctx, config, problem, u, status, st, lam_hat, converged):
 _V_SLACK = 0.02  # m/s
 
 
+def _braking_foot(lip, v):
+    """The ``u_f`` (clipped to its bounds) that brings ``v_1`` closest to zero."""
+    wt = lip.omega * lip.step_time
+    return jnp.clip(math.cosh(wt) * v / (lip.omega * math.sinh(wt)), *lip.u_f_bounds)
+
+
 def _first_foot_box(lip, v0, slack=0.0):
     """``[lo, hi]`` of ``u_f0`` that keeps ``v_1 = cosh(wT) v0 - w sinh(wT) u_f0`` within
     ``lip.v_bounds`` widened by ``slack`` and ``u_f0`` within its own bounds. Empty only
@@ -546,7 +552,7 @@ def _first_foot_box(lip, v0, slack=0.0):
     v0 = jnp.where(jnp.isfinite(v0), v0, 0.0)
     lo = jnp.maximum(lip.u_f_bounds[0], (c * v0 - lip.v_bounds[1] - slack) / k)
     hi = jnp.minimum(lip.u_f_bounds[1], (c * v0 - lip.v_bounds[0] + slack) / k)
-    brake = jnp.clip(c * v0 / k, *lip.u_f_bounds)
+    brake = _braking_foot(lip, v0)
     empty = lo > hi
     return jnp.where(empty, brake, lo), jnp.where(empty, brake, hi)
 
@@ -574,7 +580,7 @@ def _brake(ctx: _Ctx, config: MPCConfig):
     v = jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0)
     us = []
     for _ in range(config.horizon):
-        uf = jnp.clip(math.cosh(wt) * v / (lip.omega * math.sinh(wt)), *lip.u_f_bounds)
+        uf = _braking_foot(lip, v)
         us.append(jnp.stack([uf, jnp.zeros_like(uf)]))
         v = math.cosh(wt) * v - lip.omega * math.sinh(wt) * uf
     return jnp.stack(us)

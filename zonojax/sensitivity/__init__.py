@@ -2,6 +2,7 @@
 
 from zonojax.sensitivity._study import (
     StudyOutputs,
+    as_float64,
     example_problem,
     finite_difference,
     goal_sensitivity,
@@ -10,11 +11,13 @@ from zonojax.sensitivity._study import (
     layer_sensitivity,
     outputs,
     pedestrian_sensitivity,
+    scale_module,
     weight_sensitivity,
 )
 
 __all__ = [
     "StudyOutputs",
+    "as_float64",
     "example_problem",
     "finite_difference",
     "goal_sensitivity",
@@ -23,5 +26,6 @@ __all__ = [
     "layer_sensitivity",
     "outputs",
     "pedestrian_sensitivity",
+    "scale_module",
     "weight_sensitivity",
 ]

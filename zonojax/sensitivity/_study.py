@@ -18,6 +18,7 @@ pedestrian in range).
 
 from __future__ import annotations
 
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -52,14 +53,37 @@ def _clearance(problem: mpc.MPCProblem, config: mpc.MPCConfig, u) -> jax.Array:
     return config.safety_margin - jnp.max(coll)
 
 
+def _solve_outputs(problem: mpc.MPCProblem, config: mpc.MPCConfig):
+    """``(StudyOutputs, Solution)`` of one solve."""
+    sol = mpc.solve(problem, config)
+    return StudyOutputs(sol.u[0], _clearance(problem, config, sol.u)), sol
+
+
 def outputs(problem: mpc.MPCProblem, config: mpc.MPCConfig = DEFAULT_CONFIG) -> StudyOutputs:
     """Solve and return the studied outputs (differentiable in forward mode)."""
-    sol = mpc.solve(problem, config)
-    return StudyOutputs(sol.u[0], _clearance(problem, config, sol.u))
+    return _solve_outputs(problem, config)[0]
 
 
 def _flat(o: StudyOutputs) -> jax.Array:
     return jnp.concatenate([o.u0, o.clearance[None]])
+
+
+def as_float64(tree):
+    """Every floating array of a pytree (e.g. an :class:`MPCProblem`) in float64; call
+    inside ``jax.enable_x64(True)``."""
+    return jax.tree_util.tree_map(
+        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+        tree)
+
+
+def scale_module(problem: mpc.MPCProblem, net: str, module: str, factor) -> mpc.MPCProblem:
+    """The problem with one network module's weights and biases multiplied by ``factor``
+    (``net`` is ``"ppn"`` or ``"esn"``); :func:`layer_sensitivity` is the derivative of the
+    plan w.r.t. ``factor`` at 1."""
+    key = f"{net}_params"
+    inner = dict(getattr(problem, key)["params"])
+    inner[module] = jax.tree_util.tree_map(lambda a: a * factor, inner[module])
+    return problem.replace(**{key: {"params": inner}})
 
 
 def pedestrian_sensitivity(problem: mpc.MPCProblem, config: mpc.MPCConfig = DEFAULT_CONFIG):
@@ -133,17 +157,20 @@ def weight_sensitivity(problem: mpc.MPCProblem, config: mpc.MPCConfig = DEFAULT_
     ``(u_f, u_dtheta, clearance)`` of the first step.
     """
     base = problem.replace(cost_scale=jnp.ones(2, problem.x0.dtype))
-
-    def f(scale):
-        p = base.replace(cost_scale=scale)
-        sol = mpc.solve(p, config)
-        return sol.u, _flat(StudyOutputs(sol.u[0], _clearance(p, config, sol.u)))
-
-    du, dout = jax.jit(jax.jacfwd(f))(base.cost_scale)
+    du, dout = _weight_jacobian(base, config)
     out = {}
     for j, (name, w) in enumerate((("W1", config.w_pos), ("W2", config.w_heading))):
         out[name] = {"u": np.asarray(du[..., j]) / w, "outputs": np.asarray(dout[..., j]) / w}
     return out
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _weight_jacobian(base: mpc.MPCProblem, config: mpc.MPCConfig):
+    def f(scale):
+        o, sol = _solve_outputs(base.replace(cost_scale=scale), config)
+        return sol.u, _flat(o)
+
+    return jax.jacfwd(f)(base.cost_scale)
 
 
 def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,
@@ -156,26 +183,29 @@ def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,
     """
     vel = jnp.asarray(velocity, problem.ped_history.dtype) * 0.4
     offsets = vel * jnp.arange(-7, 1, dtype=vel.dtype)[:, None]  # (8, 2)
-
-    def at(p):
-        def f(pos):
-            hist = problem.ped_history.at[index].set(pos + offsets)
-            q = problem.replace(ped_history=hist, ped_mask=problem.ped_mask.at[index].set(True))
-            sol = mpc.solve(q, config)
-            return _flat(StudyOutputs(sol.u[0], _clearance(q, config, sol.u))), sol.status
-
-        val, status = f(p)
-        jac = jax.jacfwd(lambda pos: f(pos)[0])(p)
-        return val, jnp.sqrt(jnp.sum(jac[:2] ** 2)), status
-
     gx, gy = np.meshgrid(np.asarray(xs), np.asarray(ys))
     pts = jnp.asarray(np.stack([gx.ravel(), gy.ravel()], -1), problem.ped_history.dtype)
-    val, gnorm, status = jax.jit(jax.vmap(at))(pts)
+    val, gnorm, status = _heatmap_points(problem, pts, offsets, config, index)
     shape = gx.shape
     val = np.asarray(val)
     return {"u_f": val[:, 0].reshape(shape), "u_dtheta": val[:, 1].reshape(shape),
             "clearance": val[:, 2].reshape(shape), "grad_norm": np.asarray(gnorm).reshape(shape),
             "status": np.asarray(status).reshape(shape)}
+
+
+@partial(jax.jit, static_argnames=("config", "index"))
+def _heatmap_points(problem, pts, offsets, config, index):
+    def f(pos):
+        hist = problem.ped_history.at[index].set(pos + offsets)
+        q = problem.replace(ped_history=hist, ped_mask=problem.ped_mask.at[index].set(True))
+        o, sol = _solve_outputs(q, config)
+        return _flat(o), sol.status
+
+    def at(pos):
+        (val, status), jac = f(pos), jax.jacfwd(lambda p: f(p)[0])(pos)
+        return val, jnp.sqrt(jnp.sum(jac[:2] ** 2)), status
+
+    return jax.vmap(at)(pts)
 
 
 def finite_difference(f, x, h: float = 1e-3):

@@ -29,8 +29,18 @@ from zonojax.sim._evaluate_planners import (
     lip_track,
     social_force_robot,
 )
+from zonojax.sim._evaluate_registry import (
+    BASELINES,
+    CROWDS,
+    PLANNERS,
+    make_crowd,
+    make_planner,
+)
 
 __all__ = [
+    "BASELINES",
+    "CROWDS",
+    "PLANNERS",
     "CVMPCConfig",
     "CrowdModel",
     "LoopState",
@@ -49,6 +59,8 @@ __all__ = [
     "lip_track",
     "load_trajectory",
     "loop_step",
+    "make_crowd",
+    "make_planner",
     "plan_info",
     "reset_batch",
     "run_trials",

@@ -1,0 +1,43 @@
+"""Planners and crowd models by name: what ``zonojax navigate`` and the scripts build."""
+
+from __future__ import annotations
+
+PLANNERS = ("esn_mpc", "esn_mpc_decoupled", "lip_mpc_cv", "social_force_robot")
+BASELINES = ("lip_mpc_cv", "esn_mpc_decoupled", "social_force_robot")
+CROWDS = ("sgan", "social_force", "constant_velocity")
+
+
+def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
+                 ped_penalty: float | None = None, safety_margin: float = 0.0):
+    """A planner by name. ``ped_penalty`` / ``safety_margin`` go to ESN-MPC's
+    :class:`zonojax.mpc.MPCConfig` (``None`` = hard pedestrian constraints, the default;
+    the authors softened them with a penalty of 100)."""
+    from zonojax.sim import evaluate as V
+
+    if name == "social_force_robot":
+        return V.social_force_robot(capacity=capacity)
+    if name == "lip_mpc_cv":
+        return V.lip_mpc_cv(capacity=capacity)
+    if name in ("esn_mpc", "esn_mpc_decoupled"):
+        from zonojax import mpc
+        from zonojax.models import load_pretrained
+
+        ppn = load_pretrained("ppn", holdout)
+        esn = load_pretrained("esn", holdout)
+        cfg = mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin)
+        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=name == "esn_mpc")
+    raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
+
+
+def make_crowd(name: str, holdout: str = "univ"):
+    """A :class:`CrowdModel` by name (SGAN with the weights trained without ``holdout``)."""
+    from zonojax.sim import crowds
+    from zonojax.sim import evaluate as V
+
+    if name == "sgan":
+        params = crowds.default_params("sgan", holdout=holdout)
+    elif name in ("social_force", "constant_velocity"):
+        params = crowds.default_params(name)
+    else:
+        raise ValueError(f"unknown crowd {name!r}; expected one of {CROWDS}")
+    return V.CrowdModel(name, params, crowds.get_model(name).step)

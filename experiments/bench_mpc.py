@@ -4,12 +4,17 @@
     python experiments/bench_mpc.py --agreement 200       # + 200-scenario IPOPT cross-check
     python experiments/bench_mpc.py --gpu --sizes 1024 4096 16384   # batched throughput only
     python experiments/bench_mpc.py --nan-check 10000     # randomized edge cases, no NaN
+    python experiments/bench_mpc.py --cold-starts 2       # the two-start configuration
 
 Networks: the shipped pretrained PPN/ESN if ``zonojax.models.load_pretrained`` has them,
 else the hand-built stand-ins of ``zonojax.mpc.demo_params`` (said in the output).
 Every scenario gives the planner ``n`` pedestrians inside its 4 m sensing radius, padded to
 a fixed ``P = 30`` (one compilation for every crowd size). Compile time is reported
-separately; latency is wall time of one ``solve`` after compilation (``block_until_ready``).
+separately; latency is wall time of one ``solve`` after compilation (``block_until_ready``),
+measured twice: interleaved (each scenario: ours cold, ours warm, IPOPT, so each solver runs
+right after the other, its caches cold) and back to back (each solver alone over the same
+scenarios, ours ``--repeats`` times), plus ours after ``--pause`` s of idling before each call
+(a controller's duty cycle).
 """
 
 from __future__ import annotations
@@ -75,8 +80,10 @@ def latency(args, pp, ep, cfg, out):
         build = time.perf_counter() - t0
         t_cold, t_warm, t_ip, gaps, v_ours, v_ip = [], [], [], [], [], []
         n_ours_ok = n_ip_ok = n_both = 0
+        probs, rprobs = [], []
         for k in range(args.scenarios):
             prob = scenario(rng, pp, ep, n)
+            probs.append(prob)
             # ours, cold
             t0 = time.perf_counter()
             sol = jax.block_until_ready(mpc.solve(prob, cfg))
@@ -90,6 +97,7 @@ def latency(args, pp, ep, cfg, out):
             # IPOPT on the identical NLP (its time: the IPOPT call only)
             hist = np.asarray(prob.ped_history[:n]) if n else np.zeros((0, 8, 2))
             rprob = mpc.make_problem(prob.x0, prob.goal, hist, pp, ep, max_pedestrians=n)
+            rprobs.append(rprob)
             r = ref.solve(rprob)
             t_ip.append(r["solve_time_s"])
             vo, vi = float(sol.stats.max_violation), violation(rprob, cfg, r["u"])
@@ -102,8 +110,30 @@ def latency(args, pp, ep, cfg, out):
             if ok_o and ok_i:
                 n_both += 1
                 gaps.append((float(sol.stats.cost) - r["cost"]) / abs(r["cost"]))
+        # back to back: each solver alone over the same scenarios (its code and data in
+        # cache; the interleaved numbers above each run right after the other solver)
+        t_blk, t_ip_blk = [], []
+        for _ in range(args.repeats):
+            for prob in probs:
+                t0 = time.perf_counter()
+                jax.block_until_ready(mpc.solve(prob, cfg))
+                t_blk.append(time.perf_counter() - t0)
+        for rprob in rprobs:
+            t_ip_blk.append(ref.solve(rprob)["solve_time_s"])
+        # paused: each solve after the process idled for --pause s, as in a control loop
+        # (2.5 Hz on the Digit); the CPU's caches and XLA's worker threads go cold
+        t_pause = []
+        for prob in probs:
+            time.sleep(args.pause)
+            t0 = time.perf_counter()
+            jax.block_until_ready(mpc.solve(prob, cfg))
+            t_pause.append(time.perf_counter() - t0)
         row = {"peds": n, "ours_cold": stats(t_cold), "ours_warm": stats(t_warm),
                "ipopt": stats(t_ip), "ipopt_build_s": build,
+               "ours_cold_back_to_back": stats(t_blk),
+               "ours_cold_after_pause": stats(t_pause), "pause_s": args.pause,
+               "ipopt_back_to_back": stats(t_ip_blk),
+               "ratio_median_back_to_back": float(np.median(t_ip_blk) / np.median(t_blk)),
                "ratio_median_ipopt_over_ours_cold": float(np.median(t_ip) / np.median(t_cold)),
                "ratio_median_ipopt_over_ours_warm": float(np.median(t_ip) / np.median(t_warm)),
                "feasible_ours": n_ours_ok, "feasible_ipopt": n_ip_ok, "feasible_both": n_both,
@@ -117,7 +147,11 @@ def latency(args, pp, ep, cfg, out):
               f"(p95 {row['ours_cold']['p95_ms']:7.2f}), warm {row['ours_warm']['median_ms']:7.2f}"
               f" ms | IPOPT {row['ipopt']['median_ms']:8.2f} ms (p95 {row['ipopt']['p95_ms']:8.2f})"
               f" | ratio {row['ratio_median_ipopt_over_ours_cold']:6.1f}x cold, "
-              f"{row['ratio_median_ipopt_over_ours_warm']:6.1f}x warm | feasible ours "
+              f"{row['ratio_median_ipopt_over_ours_warm']:6.1f}x warm | back to back ours "
+              f"{row['ours_cold_back_to_back']['median_ms']:7.2f} ms IPOPT "
+              f"{row['ipopt_back_to_back']['median_ms']:8.2f} ms "
+              f"({row['ratio_median_back_to_back']:5.1f}x) | after {args.pause} s pause "
+              f"{row['ours_cold_after_pause']['median_ms']:7.2f} ms | feasible ours "
               f"{n_ours_ok}/{args.scenarios} IPOPT {n_ip_ok}/{args.scenarios} | cost gap "
               f"median {row['cost_gap_median']} max {row['cost_gap_max']}", flush=True)
     out["latency"] = rows
@@ -219,17 +253,24 @@ def main():
     ap.add_argument("--gpu", action="store_true", help="batched throughput only (no casadi)")
     ap.add_argument("--sizes", type=int, nargs="+", default=None)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--pause", type=float, default=0.3,
+                    help="idle time (s) before each 'after pause' solve")
     ap.add_argument("--nan-check", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=500)
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cold-starts", type=int, default=1,
+                    help="MPCConfig.cold_starts (1 = default; 2 = also from zero inputs)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     pp, ep, kind = networks()
-    cfg = mpc.MPCConfig()
+    cfg = mpc.MPCConfig(cold_starts=args.cold_starts)
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "devices": [str(d) for d in jax.devices()], "jax": jax.__version__},
-           "networks": kind, "config": {"max_iter": cfg.max_iter, "P": P_MAX}}
+           "networks": kind,
+           "config": {"max_iter": cfg.max_iter, "P": P_MAX, "cold_starts": cfg.cold_starts,
+                      "infeasible_patience": cfg.infeasible_patience,
+                      "grid_points": cfg.grid_points}}
     print(f"devices {out['machine']['devices']}, networks: {kind}", flush=True)
     if args.gpu:
         throughput(args, pp, ep, cfg, out, args.sizes or [1024, 4096, 16384])

@@ -13,6 +13,11 @@ from zonojax.sim.crowds import _sgan as sg
 
 DATA = "/work/shared/data/eth_ucy"
 CFG = sg.SGANConfig()
+# every holdout whose weights ship with the package (univ always does)
+SHIPPED = sorted(p.stem for p in sg.WEIGHTS_DIR.glob("*.json"))
+# Gupta et al. 2018, Table 1, SGAN-20V-20 ADE / FDE (m), typed in independently of the CLI
+PAPER_20V_20 = {"eth": [0.81, 1.52], "hotel": [0.72, 1.61], "univ": [0.60, 1.26],
+                "zara1": [0.34, 0.69], "zara2": [0.42, 0.84]}
 
 
 @pytest.fixture(scope="module")
@@ -145,21 +150,22 @@ def test_short_training_lowers_losses_on_real_data():
 
 
 @pytest.mark.slow
-def test_shipped_weights_reproduce_recorded_subset_accuracy(shipped, tmp_path):
+@pytest.mark.parametrize("holdout", SHIPPED)
+def test_shipped_weights_reproduce_recorded_subset_accuracy(holdout, tmp_path):
     import json
 
     from zonojax._cli_sgan import SUBSET_SCENES
     from zonojax.cli import main
 
-    card = sg.load_card("univ")
+    card = sg.load_card(holdout)
     rec = card["metrics"]["subset"]
-    test, hashes = sg.load_sequences(DATA, "univ", "test")
+    test, hashes = sg.load_sequences(DATA, holdout, "test")
     assert hashes == card["data"]["test"]
     out = tmp_path / "m.json"
-    assert main(["eval", "sgan", "--holdout", "univ", "--data-dir", DATA, "--subset",
+    assert main(["eval", "sgan", "--holdout", holdout, "--data-dir", DATA, "--subset",
                  str(SUBSET_SCENES), "--seed", str(rec["seed"]), "--json", str(out)]) == 0
     m = json.loads(out.read_text())
-    assert m["published"]["sgan_20v_20"] == [0.60, 1.26]
+    assert m["published"]["sgan_20v_20"] == PAPER_20V_20[holdout]
     assert m["agents"] == rec["agents"] and m["scenes"] == rec["scenes"]
     for k in ("ade", "fde", "ade_agent", "fde_agent", "cv_ade", "cv_fde"):
         assert abs(m[k] - rec[k]) < 2e-3, (k, m[k], rec[k])
@@ -171,8 +177,8 @@ def test_shipped_weights_reproduce_recorded_subset_accuracy(shipped, tmp_path):
         num += np.linalg.norm(pred - s[8:], axis=-1).mean(0).sum()
         den += s.shape[1]
     assert abs(num / den - m["cv_ade"]) < 1e-4
-    # best-of-20 beats a single sample, and SGAN beats constant velocity on this subset
-    one = sg.evaluate(shipped, sg.pad_sequences(test[:SUBSET_SCENES]), 1, 0)
+    # best-of-20 per agent <= best-of-20 per scene <= a single sample
+    one = sg.evaluate(sg.load_sgan(holdout), sg.pad_sequences(test[:SUBSET_SCENES]), 1, 0)
     assert m["ade_agent"] <= m["ade"] <= one["ade"] + 1e-6
 
 

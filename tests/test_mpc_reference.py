@@ -11,6 +11,7 @@ from zonojax.mpc._reference import ReferenceSolver
 
 P = 8
 CFG = mpc.MPCConfig()
+CFG_TWO_STARTS = mpc.MPCConfig(cold_starts=2)
 
 
 def _violation(prob, u):
@@ -45,10 +46,15 @@ def test_agrees_with_ipopt_on_fixed_scenarios():
         prob = mpc.random_problem(rng, pp, ep, n, P, goal=(10.0, 5.0))
         r = ref.solve(prob)
         ours = mpc.solve(prob, CFG)
+        two = mpc.solve(prob, CFG_TWO_STARTS)
         v_ref, v_ours = _violation(prob, r["u"]), _violation(prob, ours.u)
         assert abs(v_ours - float(ours.stats.max_violation)) < 1e-5
         if r["success"] and v_ref <= 1e-4 and int(ours.status) in (mpc.SOLVED, mpc.FEASIBLE):
             both += 1
-            assert v_ours <= 1e-4
-            assert float(ours.stats.cost) <= 1.01 * r["cost"] + 1e-6, (n, ours.stats.cost, r)
+            assert v_ours <= 1e-4 and _violation(prob, two.u) <= 1e-4
+            # the NLP is nonconvex: from the one default start we may end in another local
+            # minimum (bench_mpc: 32 of 40 within 1 %); two starts match IPOPT's (39 of 39)
+            assert float(ours.stats.cost) <= 1.05 * r["cost"] + 1e-6, (n, ours.stats.cost, r)
+            assert float(two.stats.cost) <= 1.01 * r["cost"] + 1e-6, (n, two.stats.cost, r)
+            assert float(two.stats.cost) <= float(ours.stats.cost) * (1 + 1e-5)  # rounding
     assert both >= 3

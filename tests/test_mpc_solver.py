@@ -221,3 +221,42 @@ def test_first_step_velocity_bound_kept_exactly_even_when_infeasible(nets):
         lo, hi = CFG.lip.v_bounds
         assert lo - 0.02 - 1e-5 <= float(x1[2]) <= hi + 0.02 + 1e-5, (i, int(sols.status[i]),
                                                                       float(x1[2]))
+
+
+def test_unavoidable_collision_returns_least_violating_first_step(nets):
+    """A crowd standing on the robot: no first step is feasible. The solver stops early
+    with INFEASIBLE, and its plan's worst pedestrian violation matches the brute-force
+    minimum over 2001 first foot placements (the pedestrian rows depend on u_f0 alone)."""
+    pp, ep = nets
+    rng = np.random.default_rng(5)
+    prob = mpc.random_problem(rng, pp, ep, 4, P, goal=(10.0, 5.0))
+    p0 = np.asarray(prob.x0[:2])
+    offsets = np.array([[0.1, 0.0], [-0.1, 0.1], [0.0, -0.15], [0.2, 0.2]])
+    hist = np.asarray(prob.ped_history).copy()
+    hist[:4] = (p0 + offsets)[:, None, :]  # standing still around the robot
+    prob = prob.replace(ped_history=jnp.asarray(hist, prob.ped_history.dtype))
+    sol = mpc.solve(prob, CFG)
+    assert int(sol.status) == mpc.INFEASIBLE
+    assert int(sol.stats.iterations) < CFG.max_iter
+
+    lo, hi = S._first_foot_box(CFG.lip, prob.x0[2], S._V_SLACK)
+    feet = jnp.linspace(lo, hi, 2001)
+
+    @jax.jit
+    def worst(uf0):
+        u = jnp.zeros((CFG.horizon, 2), prob.x0.dtype).at[0, 0].set(uf0)
+        return jnp.max(mpc.plan_margins(prob, CFG, u).collision)
+
+    brute = float(jnp.min(jax.vmap(worst)(feet)))
+    ours = float(np.max(mpc.plan_margins(prob, CFG, sol.u).collision))
+    assert brute > 0.05  # the scenario really is infeasible
+    assert brute - 1e-4 <= ours <= brute + 2e-3, (ours, brute)
+    np.testing.assert_allclose(float(sol.stats.max_violation), max(ours, 0.0), atol=1e-5)
+
+
+@pytest.mark.parametrize("bad", [{"cold_starts": 0}, {"cold_starts": 3},
+                                 {"infeasible_patience": -1}, {"max_iter": 0},
+                                 {"horizon": 8}])
+def test_config_rejects_bad_values(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        mpc.MPCConfig(**bad)

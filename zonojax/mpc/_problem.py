@@ -58,6 +58,14 @@ class MPCConfig:
         alone) are evaluated at this many ``u_f0`` values and the initial ``u_f0`` moves to
         the least-violating one nearest the initial guess if the guess violates more
         (hard constraints only; 0 or 1 disables).
+      infeasible_patience: stop as locally infeasible once the least violation found has
+        not fallen by 1 % for this many iterations after at least two multiplier updates
+        (status ``INFEASIBLE``, the least-violating iterate returned); 0 disables, i.e.
+        infeasible problems run to ``max_iter``.
+      cold_starts: without a warm start, solve from this many initial guesses at once
+        (vmapped; 1: keep the current speed and turn towards the goal, 2: also all inputs
+        zero) and return the best plan (feasible first, then the lowest objective). The
+        NLP is nonconvex; a second start often finds the better local minimum.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -79,6 +87,8 @@ class MPCConfig:
     rho_max: float = 1e7
     rho_growth: float = 10.0
     grid_points: int = 16
+    infeasible_patience: int = 6
+    cold_starts: int = 1
     verbose: bool = False
 
     def __post_init__(self):
@@ -88,6 +98,10 @@ class MPCConfig:
         for name in ("w_pos", "w_heading", "body_half_width", "tol_feas", "tol_opt", "rho0"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MPCConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.cold_starts not in (1, 2):
+            raise ValueError(f"MPCConfig.cold_starts must be 1 or 2, got {self.cold_starts}")
+        if self.infeasible_patience < 0:
+            raise ValueError("MPCConfig.infeasible_patience must be >= 0")
         if self.max_iter < 1 or self.inner_iter < 1:
             raise ValueError("MPCConfig.max_iter and inner_iter must be >= 1")
 

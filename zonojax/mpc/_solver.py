@@ -24,11 +24,20 @@ Algorithm (one ``lax.while_loop``, every iteration one Newton step):
   * after an inner phase (projected gradient small, ``inner_iter`` steps, or no progress)
     ``lam <- lam_hat`` and ``rho`` grows tenfold if the violation fell less than 4x;
   * projected Newton step on the box (Bertsekas): the Hessian of the augmented Lagrangian
-    (exact for the cost, Gauss-Newton for the constraints) on the free variables,
-    eigenvalues made positive, a vectorised line search over 6 step lengths plus two
-    projected-gradient candidates, Armijo rule.
+    (exact for the cost, Gauss-Newton for the constraints) on the free variables, shifted
+    past negative curvature; 5 damped / trust-region-limited candidates ranked on a model
+    (networks linearised in u_f0), the best one evaluated exactly and accepted if the merit
+    fell.
 The least-violating (then cheapest) iterate is kept; it is returned if the loop ends
 unconverged, and a braking plan replaces anything non-finite.
+
+Before iterating (hard pedestrian constraints), the pedestrian rows, functions of ``u_f0``
+alone, are scanned on a grid. If no grid value is feasible the grid is refined around its
+least-violating point; if that still violates, no plan can be feasible, so ``u_f0`` is fixed
+at the least-violating value and the rest of the plan optimised without the (then constant)
+pedestrian rows: the status is ``INFEASIBLE`` with the least possible violation, reached in
+about as many iterations as a feasible problem. ``MPCConfig.cold_starts = 2`` solves from a
+second initial guess (zero inputs) in the same vmapped loop and keeps the better plan.
 """
 
 from __future__ import annotations
@@ -178,12 +187,16 @@ def _facets(center, gens):
     negative). Zero generators have no facet (``ok`` false). Shapes: ``gens (..., 2, k)``
     -> ``n (..., k, 2)``, ``h (..., k)``, ``ok (..., k)``.
     """
-    nrm = jnp.stack([-gens[..., 1, :], gens[..., 0, :]], axis=-1)
-    sq = jnp.sum(nrm * nrm, axis=-1)
+    # Every contraction here is written out as sums of elementwise products: as
+    # dot_generals or reductions over these 2- and k-long axes they become XLA:CPU library
+    # calls on hundreds of tiny blocks, which made this the slowest part of the solver.
+    gx, gy = gens[..., 0, :], gens[..., 1, :]
+    sq = gx * gx + gy * gy
     ok = sq > 1e-18
-    nrm = nrm / jnp.sqrt(jnp.where(ok, sq, 1.0))[..., None]
-    h = jnp.sum(jnp.abs(jnp.einsum("...ki,...ij->...kj", nrm, gens)), axis=-1)
-    return nrm, h, ok
+    inv = 1.0 / jnp.sqrt(jnp.where(ok, sq, 1.0))
+    n0, n1 = -gy * inv, gx * inv
+    h = sum(jnp.abs(n0 * gx[..., j, None] + n1 * gy[..., j, None]) for j in range(gens.shape[-1]))
+    return jnp.stack([n0, n1], axis=-1), h, ok
 
 
 def facet_rows(center, gens, p):
@@ -195,7 +208,8 @@ def facet_rows(center, gens, p):
     none is flat).
     """
     nrm, h, ok = _facets(center, gens)
-    val = jnp.abs(jnp.einsum("...ki,...i->...k", nrm, p - center)) - h
+    d = p - center
+    val = jnp.abs(nrm[..., 0] * d[..., None, 0] + nrm[..., 1] * d[..., None, 1]) - h
     return jnp.where(ok, val, -1.0)
 
 
@@ -259,9 +273,35 @@ class _State(NamedTuple):
     best_viol: jax.Array
     best_f: jax.Array
     lam_hat: jax.Array
+    ref_viol: jax.Array  # least violation when it last fell by 1 %
+    viol_age: jax.Array  # iterations since then
 
 
 def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
+    if warm_start is not None or config.cold_starts == 1:
+        return _solve_from(problem, config, warm_start, jnp.int32(0))
+    # cold: solve from every start together (vmapped) and keep the best plan
+    sols = jax.vmap(lambda k: _solve_from(problem, config, None, k))(
+        jnp.arange(config.cold_starts, dtype=jnp.int32))
+    return _best_of(sols, config)
+
+
+def _best_of(sols: Solution, config: MPCConfig) -> Solution:
+    """The best of a leading axis of solutions: feasible first, then the lowest objective
+    (cost plus any pedestrian penalty), then the least violation."""
+    st = sols.stats
+    ok = sols.status != BRAKE
+    feas = ok & (st.max_violation <= config.tol_feas)
+    score = jnp.where(feas, st.objective, jnp.inf)
+    viol = jnp.where(ok, st.max_violation, jnp.inf)
+    k = jnp.where(jnp.any(feas), jnp.argmin(score), jnp.argmin(viol))
+    return jax.tree_util.tree_map(lambda a: a[k], sols)
+
+
+def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
+                start):
+    """One solve; without a warm start from cold start number ``start`` (0: keep the
+    speed and turn towards the goal, 1: all inputs zero)."""
     n = config.horizon
     lip = config.lip
     dt = problem.x0.dtype
@@ -316,7 +356,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         geo0, dgeo = jax.jvp(lambda s: _geometry(ctx, config, s), (s0,), (jnp.ones((), dt),))
         # pedestrians: functions of u_f0 only -> one tangent
         gc, dgc = jax.jvp(lambda gg: _collision_rows(config, gg), (geo0,), (dgeo,))
-        live = ctx.mask[:, None] > 0
+        live = coll_live[:, None]
         gc = jnp.where(live, gc, -1.0).reshape(-1)
         dgc = jnp.where(live, dgc, 0.0).reshape(-1)
         lin = (geo0, s0)
@@ -342,6 +382,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     if warm_start is None:
         lam0 = jnp.zeros((m,), dt)
         u0 = _cold_start(ctx, config)
+        u0 = jnp.where(start == 0, u0, jnp.clip(jnp.zeros_like(u0), lip.u_lower, lip.u_upper))
     else:
         mult = warm_start.multipliers
         coll = jnp.where(ctx.mask[:, None] > 0, mult.collision, 0.0)
@@ -353,22 +394,36 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     if soft:
         lam0 = jnp.where(is_coll, 0.0, lam0)
     w0 = jnp.clip(u0.reshape(-1), lb, ub)
-    if config.grid_points > 1:
-        # the pedestrian constraints depend on u_f0 only: scan it on a grid and start from
-        # the least-violating value nearest the initial guess
-        grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points, dtype=dt)
-        grid = jnp.clip(grid, lb[0], ub[0])
-        gcoll = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(grid)
-        gviol = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gcoll, -1.0), axis=(1, 2),
-                        initial=-1.0)
-        gviol = jnp.where(jnp.isfinite(gviol), jnp.maximum(gviol, 0.0), big)
+    # pedestrian rows in the problem the iterations solve (all observed ones, unless the
+    # crowd leaves no feasible first step: see below)
+    coll_live = ctx.mask > 0
+    grid_infeasible = jnp.bool_(False)
+    if config.grid_points > 1 and not soft:
+        # The pedestrian constraints depend on u_f0 only. Scan it on a grid, refined twice
+        # around the least-violating point; start from the least-violating grid value
+        # nearest the initial guess if the guess violates more. If even the refined minimum
+        # violates, no plan is feasible: fix u_f0 at that minimiser (the least possible
+        # violation of every pedestrian constraint together) and optimise the rest with the
+        # then constant pedestrian rows left out; the status stays INFEASIBLE.
+        grid, gviol = _foot_grid(ctx, config, lb[0], ub[0], w0[0])
+        grid, gviol, v_init = grid[:-1], gviol[:-1], gviol[-1]
         near = jnp.abs(grid - w0[0])
         score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
-        feasible_now = gviol[jnp.argmin(near)] <= jnp.min(gviol) + 1e-6
+        feasible_now = v_init <= jnp.maximum(jnp.min(gviol), config.tol_feas) + 1e-6
         s_best = grid[jnp.argmin(score)]
-        s_init = jnp.where(feasible_now | (ctx.mask.sum() == 0), w0[0], s_best)
-        if not soft:
-            w0 = w0.at[0].set(s_init)
+        some = ctx.mask.sum() > 0
+        s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
+        # refined only when the grid found no feasible value (lax.cond: skipped on CPU)
+        u_star, v_star = jax.lax.cond(
+            jnp.min(gviol) > config.tol_feas,
+            lambda: _least_violating_foot(ctx, config, lb[0], ub[0], grid, gviol),
+            lambda: (grid[jnp.argmin(gviol)], jnp.min(gviol)))
+        grid_infeasible = some & (v_star > config.tol_feas)
+        s_init = jnp.where(grid_infeasible, u_star, s_init)
+        w0 = w0.at[0].set(s_init)
+        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, lb[0]))
+        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, ub[0]))
+        coll_live = coll_live & ~grid_infeasible
 
     def body(st: _State) -> _State:
         w, lam, rho, ev = st.w, st.lam, st.rho, st.ev
@@ -382,6 +437,14 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         best_w = jnp.where(better, w, st.best_w)
         best_viol = jnp.where(better, viol, st.best_viol)
         best_f = jnp.where(better, f, st.best_f)
+        # local infeasibility: the least violation has stopped falling although the
+        # multipliers were updated and the penalty raised
+        fell = best_viol < 0.99 * st.ref_viol
+        ref_viol = jnp.where(fell, best_viol, st.ref_viol)
+        viol_age = jnp.where(fell, 0, st.viol_age + 1)
+        hopeless = (grid_infeasible & (config.infeasible_patience > 0)
+                    & (best_viol > config.tol_feas)
+                    & (viol_age >= config.infeasible_patience) & (st.outer >= 2))
 
         def multiplier_estimate(lam, rho):
             r = rho_vec(rho)
@@ -393,7 +456,8 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub))) / scale
         comp = jnp.max(jnp.where(hard, jnp.abs(jnp.minimum(lam_hat, -g)), 0.0))
         kkt = finite & feas & (pg <= config.tol_opt) & (comp <= config.tol_feas)
-        stalled = finite & feas & (st.stall >= 2)
+        # no progress twice running and the trust region collapsed
+        stalled = finite & feas & (st.stall >= 2) & (st.radius <= 1e-3)
         # outer (multiplier) update
         inner_tol = jnp.maximum(config.tol_opt, 1e-2 * 0.2 ** st.outer.astype(dt))
         do_outer = (pg <= inner_tol) | (st.inner >= config.inner_iter) | (st.stall >= 1)
@@ -438,7 +502,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         # rank the candidates on a model: LIP, cost and zonotope geometry exact, the network
         # outputs linearised in u_f0 around w (exact for a ReLU net within its linear piece);
         # then evaluate only the best one exactly and accept it if the merit decreased
-        live = ctx.mask[:, None] > 0
+        live = coll_live[:, None]
 
         def model_merit(c):
             lin = (ev.geo0, w[0])
@@ -458,7 +522,8 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         moved = accept & ~kkt & ~stalled
         # trust region: grow after a full-radius step, else shrink to what worked
         rk = jnp.stack(radii)[k]
-        radius = jnp.where(accept, jnp.where(k == 0, 2.0 * st.radius, rk), 0.25 * rk)
+        full = jnp.asarray([r == 1.0 for _, r in _CANDIDATES])[k]
+        radius = jnp.where(accept, jnp.where(full, 2.0 * st.radius, rk), 0.25 * rk)
         radius = jnp.clip(radius, 1e-4, 1.0)
         w_new = jnp.where(moved, cands[k], w)
         ev_new = jax.tree_util.tree_map(lambda a_, b_: jnp.where(moved, a_, b_), ev_k, ev)
@@ -473,15 +538,17 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
             w=w_new, ev=ev_new, lam=lam_n, rho=rho_n, it=st.it + 1,
             inner=jnp.where(do_outer, 0, st.inner + 1),
             outer=st.outer + do_outer.astype(jnp.int32), prev_viol=prev_viol,
-            stall=jnp.where(tiny, st.stall + 1, 0), done=kkt | stalled | ~finite, kkt=kkt,
+            stall=jnp.where(tiny, st.stall + 1, 0), done=kkt | stalled | hopeless | ~finite, kkt=kkt,
             stalled=stalled, radius=radius,
-            pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat)
+            pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat,
+            ref_viol=ref_viol, viol_age=viol_age)
 
     st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
                  it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
                  stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False),
                  stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
-                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0)
+                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
+                 viol_age=jnp.int32(0))
     st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
 
     # the last iterate vs the best one kept
@@ -497,12 +564,49 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     viol_fin = hard_violation(g_fin)
     ok = jnp.all(jnp.isfinite(w_fin)) & jnp.isfinite(f_fin) & jnp.all(jnp.isfinite(g_fin))
     converged = (st.kkt | st.stalled) & take_last & ok
-    status = jnp.where(converged, SOLVED,
-                       jnp.where(viol_fin <= config.tol_feas, FEASIBLE, INFEASIBLE))
+    status = jnp.where(viol_fin > config.tol_feas, INFEASIBLE,
+                       jnp.where(converged, SOLVED, FEASIBLE))
     status = jnp.where(ok, status, BRAKE).astype(jnp.int32)
     u_fin = jnp.where(ok, u_of(w_fin), _brake(ctx, config))
     return _finish(ctx, config, problem, u_fin, status, st, lam_hat=st.lam_hat,
                    converged=converged)
+
+
+def _foot_violation(ctx, config, feet):
+    """Largest pedestrian-constraint violation (m) for each first foot placement ``feet:
+    (K,)``; ``-1`` with no pedestrian, ``1e30`` where non-finite."""
+    gc = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(feet)
+    v = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gc, -1.0), axis=(1, 2), initial=-1.0)
+    return jnp.where(jnp.isfinite(v), v, 1e30)
+
+
+def _foot_grid(ctx, config, lo, hi, extra):
+    """``config.grid_points`` values of ``u_f0`` across its bounds (clipped to ``[lo, hi]``)
+    followed by ``extra``, and their violations."""
+    lip = config.lip
+    grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points,
+                        dtype=ctx.x0.dtype)
+    grid = jnp.concatenate([jnp.clip(grid, lo, hi), jnp.reshape(extra, (1,))])
+    return grid, _foot_violation(ctx, config, grid)
+
+
+def _least_violating_foot(ctx, config, lo, hi, grid, gviol, refinements=2):
+    """Refine the grid's least-violating ``u_f0`` by ``refinements`` rounds of
+    ``grid_points`` values spanning one grid spacing either side; returns ``(u_f0,
+    violation)``, the best of every value tried."""
+    k = config.grid_points
+    width = (config.lip.u_f_bounds[1] - config.lip.u_f_bounds[0]) / (k - 1)
+    i = jnp.argmin(gviol)
+    best_u, best_v = grid[i], gviol[i]
+    offsets = jnp.linspace(-1.0, 1.0, k, dtype=grid.dtype)
+    for _ in range(refinements):
+        feet = jnp.clip(best_u + width * offsets, lo, hi)
+        v = _foot_violation(ctx, config, feet)
+        j = jnp.argmin(v)
+        better = v[j] < best_v
+        best_u, best_v = jnp.where(better, feet[j], best_u), jnp.where(better, v[j], best_v)
+        width = 2.0 * width / (k - 1)
+    return best_u, best_v
 
 
 def _finish(ctx, config, problem, u, status, st, lam_hat, converged):

@@ -13,7 +13,10 @@ from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
 
-CFG = mpc.MPCConfig()
+# A larger iteration cap than the default's 30: finite differences re-solve perturbed
+# problems, and one that stops at the cap off the converged branch (seen at goal - 1 cm)
+# differentiates nothing.
+CFG = mpc.MPCConfig(max_iter=60)
 H = 1e-2  # finite-difference step (m, or relative scale for modules)
 
 

@@ -215,7 +215,9 @@ class Stats:
     (exact max over all constraints of the returned plan, m or m/s; 0 if feasible),
     cost (the returned plan's cost, without any penalty), objective (cost plus the soft
     pedestrian penalty, if any), stationarity (relative projected gradient of the
-    Lagrangian), converged, feasible (bools), rho (final penalty parameter)."""
+    Lagrangian), converged (the iterations met their stopping test; for an unavoidable
+    collision that is on the plan without the then constant pedestrian rows, and ``status``
+    says ``INFEASIBLE``), feasible (bools), rho (final penalty parameter)."""
 
     iterations: jax.Array
     outer_iterations: jax.Array

@@ -413,7 +413,8 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         s_best = grid[jnp.argmin(score)]
         some = ctx.mask.sum() > 0
         s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        # refined only when the grid found no feasible value (lax.cond: skipped on CPU)
+        # refined only when the grid found no feasible value (a lax.cond: skipped in a single
+        # solve; under vmap, e.g. solve_batch or two cold starts, both branches run)
         u_star, v_star = jax.lax.cond(
             jnp.min(gviol) > config.tol_feas,
             lambda: _least_violating_foot(ctx, config, lb[0], ub[0], grid, gviol),

@@ -20,6 +20,7 @@ scenarios, ours ``--repeats`` times), plus ours after ``--pause`` s of idling be
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import time
@@ -261,10 +262,14 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cold-starts", type=int, default=1,
                     help="MPCConfig.cold_starts (1 = default; 2 = also from zero inputs)")
+    ap.add_argument("--max-iter", type=int, default=None,
+                    help="MPCConfig.max_iter (default: the config's)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     pp, ep, kind = networks()
     cfg = mpc.MPCConfig(cold_starts=args.cold_starts)
+    if args.max_iter is not None:
+        cfg = dataclasses.replace(cfg, max_iter=args.max_iter)
     out = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                        "devices": [str(d) for d in jax.devices()], "jax": jax.__version__},
            "networks": kind,

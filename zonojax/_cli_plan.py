@@ -10,7 +10,7 @@ Scenario schema (metres, radians, global frame)::
         "max_pedestrians": 32,           # padded crowd size (fixed -> no recompilation)
         "networks": "pretrained" | "demo",   # default: pretrained if shipped, else demo
         "holdout": "univ",
-        "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 30
+        "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 50
       }
     }
 

@@ -48,11 +48,13 @@ class MPCConfig:
         default 0 zonotope ``q`` holds the robot's position after step ``q+1`` (one of the
         two waypoints it was trained to contain); 1 would pick the other one.
     Solver (augmented Lagrangian, projected Newton inner steps on the input box):
-      max_iter: cap on Newton iterations, all outer loops together.
+      max_iter: cap on Newton iterations, all outer loops together (50, the authors'
+        IPOPT cap; under ``vmap`` a batch runs until its slowest problem stops, so batched
+        throughput is higher with a lower cap).
       inner_iter: cap on Newton iterations per multiplier update.
       tol_feas: largest allowed constraint violation (m) for ``SOLVED``/``FEASIBLE``.
-      tol_opt: projected-gradient tolerance of the Lagrangian, relative to
-        ``1 + |grad cost|``.
+      tol_opt: stationarity tolerance: the largest change of an input under a projected
+        step along the Lagrangian's gradient divided by ``1 + |grad cost|`` (input units).
       rho0, rho_max, rho_growth: penalty parameter schedule.
       grid_points: before iterating, the pedestrian constraints (functions of ``u_f0``
         alone) are evaluated at this many ``u_f0`` values and the initial ``u_f0`` moves to
@@ -79,7 +81,7 @@ class MPCConfig:
     safety_margin: float = 0.0
     ped_penalty: float | None = None
     zonotope_index: int = 0
-    max_iter: int = 30
+    max_iter: int = 50
     inner_iter: int = 8
     tol_feas: float = 1e-5
     tol_opt: float = 1e-4

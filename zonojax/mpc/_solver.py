@@ -280,9 +280,16 @@ class _State(NamedTuple):
 def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
     if warm_start is not None or config.cold_starts == 1:
         return _solve_from(problem, config, warm_start, jnp.int32(0))
-    # cold: solve from every start together (vmapped) and keep the best plan
-    sols = jax.vmap(lambda k: _solve_from(problem, config, None, k))(
-        jnp.arange(config.cold_starts, dtype=jnp.int32))
+    # cold: solve from every start together (vmapped) and keep the best plan; the grid
+    # scan of u_f0 depends on the problem alone, so it is done once for all starts
+    starts = jnp.arange(config.cold_starts, dtype=jnp.int32)
+    scan = None
+    if _scans_first_foot(config):
+        ctx = _context(problem, config)
+        lb, ub = _input_bounds(ctx, config)
+        firsts = jax.vmap(lambda k: _initial_guess(ctx, config, None, k, lb, ub)[0][0])(starts)
+        scan = _scan_first_foot(ctx, config, lb[0], ub[0], firsts)
+    sols = jax.vmap(lambda k: _solve_from(problem, config, None, k, scan))(starts)
     return _best_of(sols, config)
 
 
@@ -299,9 +306,10 @@ def _best_of(sols: Solution, config: MPCConfig) -> Solution:
 
 
 def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
-                start):
+                start, scan: _FootScan | None = None):
     """One solve; without a warm start from cold start number ``start`` (0: keep the
-    speed and turn towards the goal, 1: all inputs zero)."""
+    speed and turn towards the goal, 1: all inputs zero). ``scan``: the first-foot grid
+    scan if already done for every start (its ``v_first[start]`` is this start's)."""
     n = config.horizon
     lip = config.lip
     dt = problem.x0.dtype
@@ -309,15 +317,7 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     p_max = problem.max_pedestrians
     n_vel, n_cont = 2 * n, n * config.n_rows_ego
     m = n_vel + n_cont + p_max * n
-    lb = jnp.tile(jnp.asarray(lip.u_lower, dt), n)
-    ub = jnp.tile(jnp.asarray(lip.u_upper, dt), n)
-    # The first step's velocity bound is also a box on u_f0 given v0, kept exactly by the
-    # projection: no returned plan (solved, infeasible or least-violating) takes the robot
-    # more than _V_SLACK outside [v_min, v_max], past which the LIP cannot recover within
-    # the input box. Widened by _V_SLACK so that it stays inactive while the multipliers do
-    # their job (a duplicate active constraint slows the augmented Lagrangian down).
-    lo0, hi0 = _first_foot_box(lip, ctx.x0[2], _V_SLACK)
-    lb, ub = lb.at[0].set(lo0.astype(dt)), ub.at[0].set(hi0.astype(dt))
+    lb, ub = _input_bounds(ctx, config)
     soft = config.ped_penalty is not None
     is_coll = jnp.arange(m) >= n_vel + n_cont
     hard = ~is_coll if soft else jnp.ones((m,), bool)
@@ -378,47 +378,31 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     def hard_violation(g):
         return jnp.max(jnp.where(hard, jnp.maximum(g, 0.0), 0.0))
 
-    # initial guess
-    if warm_start is None:
-        lam0 = jnp.zeros((m,), dt)
-        u0 = _cold_start(ctx, config)
-        u0 = jnp.where(start == 0, u0, jnp.clip(jnp.zeros_like(u0), lip.u_lower, lip.u_upper))
-    else:
-        mult = warm_start.multipliers
-        coll = jnp.where(ctx.mask[:, None] > 0, mult.collision, 0.0)
-        lam0 = jnp.concatenate([mult.velocity.reshape(-1), mult.containment.reshape(-1),
-                                coll.reshape(-1)]).astype(dt)
-        lam0 = jnp.where(jnp.isfinite(lam0), jnp.maximum(lam0, 0.0), 0.0)
-        u0 = warm_start.u.astype(dt)
-        u0 = jnp.where(jnp.isfinite(u0), u0, _cold_start(ctx, config))
+    w0, lam0 = _initial_guess(ctx, config, warm_start, start, lb, ub)
     if soft:
         lam0 = jnp.where(is_coll, 0.0, lam0)
-    w0 = jnp.clip(u0.reshape(-1), lb, ub)
     # pedestrian rows in the problem the iterations solve (all observed ones, unless the
     # crowd leaves no feasible first step: see below)
     coll_live = ctx.mask > 0
     grid_infeasible = jnp.bool_(False)
-    if config.grid_points > 1 and not soft:
+    if _scans_first_foot(config):
         # The pedestrian constraints depend on u_f0 only. Scan it on a grid, refined twice
         # around the least-violating point; start from the least-violating grid value
         # nearest the initial guess if the guess violates more. If even the refined minimum
         # violates, no plan is feasible: fix u_f0 at that minimiser (the least possible
         # violation of every pedestrian constraint together) and optimise the rest with the
         # then constant pedestrian rows left out; the status stays INFEASIBLE.
-        grid, gviol = _foot_grid(ctx, config, lb[0], ub[0], w0[0])
-        grid, gviol, v_init = grid[:-1], gviol[:-1], gviol[-1]
+        if scan is None:
+            scan = _scan_first_foot(ctx, config, lb[0], ub[0], w0[:1])
+            start = 0
+        grid, gviol, v_init = scan.grid, scan.violation, scan.v_first[start]
         near = jnp.abs(grid - w0[0])
         score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
         feasible_now = v_init <= jnp.maximum(jnp.min(gviol), config.tol_feas) + 1e-6
         s_best = grid[jnp.argmin(score)]
         some = ctx.mask.sum() > 0
         s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        # refined only when the grid found no feasible value (a lax.cond: skipped in a single
-        # solve; under vmap, e.g. solve_batch or two cold starts, both branches run)
-        u_star, v_star = jax.lax.cond(
-            jnp.min(gviol) > config.tol_feas,
-            lambda: _least_violating_foot(ctx, config, lb[0], ub[0], grid, gviol),
-            lambda: (grid[jnp.argmin(gviol)], jnp.min(gviol)))
+        u_star, v_star = scan.u_star, scan.v_star
         grid_infeasible = some & (v_star > config.tol_feas)
         s_init = jnp.where(grid_infeasible, u_star, s_init)
         w0 = w0.at[0].set(s_init)
@@ -454,7 +438,9 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
 
         scale = 1.0 + jnp.max(jnp.abs(df))
         lam_hat, grad, act = multiplier_estimate(lam, rho)
-        pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub))) / scale
+        # projected step of the scaled gradient (input units): scaling after the
+        # projection would let a large gradient clipped by the box pass as stationary
+        pg = jnp.max(jnp.abs(w - jnp.clip(w - grad / scale, lb, ub)))
         comp = jnp.max(jnp.where(hard, jnp.abs(jnp.minimum(lam_hat, -g)), 0.0))
         kkt = finite & feas & (pg <= config.tol_opt) & (comp <= config.tol_feas)
         # no progress twice running and the trust region collapsed
@@ -573,6 +559,70 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
                    converged=converged)
 
 
+def _input_bounds(ctx: _Ctx, config: MPCConfig):
+    """Box ``(lb, ub)`` of the flattened inputs ``(2N,)``."""
+    n, lip, dt = config.horizon, config.lip, ctx.x0.dtype
+    lb = jnp.tile(jnp.asarray(lip.u_lower, dt), n)
+    ub = jnp.tile(jnp.asarray(lip.u_upper, dt), n)
+    # The first step's velocity bound is also a box on u_f0 given v0, kept exactly by the
+    # projection: no returned plan (solved, infeasible or least-violating) takes the robot
+    # more than _V_SLACK outside [v_min, v_max], past which the LIP cannot recover within
+    # the input box. Widened by _V_SLACK so that it stays inactive while the multipliers do
+    # their job (a duplicate active constraint slows the augmented Lagrangian down).
+    lo0, hi0 = _first_foot_box(lip, ctx.x0[2], _V_SLACK)
+    return lb.at[0].set(lo0.astype(dt)), ub.at[0].set(hi0.astype(dt))
+
+
+def _initial_guess(ctx: _Ctx, config: MPCConfig, warm_start: WarmStart | None, start, lb, ub):
+    """``(w0 (2N,), lam0 (m,))``: the warm start, else cold start number ``start``."""
+    n, lip, dt = config.horizon, config.lip, ctx.x0.dtype
+    if warm_start is None:
+        m = 2 * n + n * config.n_rows_ego + ctx.mask.shape[0] * n
+        lam0 = jnp.zeros((m,), dt)
+        u0 = _cold_start(ctx, config)
+        u0 = jnp.where(start == 0, u0, jnp.clip(jnp.zeros_like(u0), lip.u_lower, lip.u_upper))
+    else:
+        mult = warm_start.multipliers
+        coll = jnp.where(ctx.mask[:, None] > 0, mult.collision, 0.0)
+        lam0 = jnp.concatenate([mult.velocity.reshape(-1), mult.containment.reshape(-1),
+                                coll.reshape(-1)]).astype(dt)
+        lam0 = jnp.where(jnp.isfinite(lam0), jnp.maximum(lam0, 0.0), 0.0)
+        u0 = warm_start.u.astype(dt)
+        u0 = jnp.where(jnp.isfinite(u0), u0, _cold_start(ctx, config))
+    return jnp.clip(u0.reshape(-1), lb, ub), lam0
+
+
+class _FootScan(NamedTuple):
+    """The pedestrian rows scanned over ``u_f0``: ``grid (K,)`` and its largest violation
+    ``violation (K,)``; ``v_first (S,)`` the violation at each start's own ``u_f0``;
+    ``(u_star, v_star)`` the least-violating ``u_f0`` found (refined if the grid had no
+    feasible value) and its violation (m)."""
+
+    grid: jax.Array
+    violation: jax.Array
+    v_first: jax.Array
+    u_star: jax.Array
+    v_star: jax.Array
+
+
+def _scans_first_foot(config: MPCConfig) -> bool:
+    return config.grid_points > 1 and config.ped_penalty is None
+
+
+def _scan_first_foot(ctx, config, lo, hi, firsts) -> _FootScan:
+    grid, gviol = _foot_grid(ctx, config, lo, hi, firsts)
+    s = firsts.shape[0]
+    grid, gviol, v_first = grid[:-s], gviol[:-s], gviol[-s:]
+    # refined only when the grid found no feasible value (a lax.cond: skipped when this
+    # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
+    # solve_batch, both branches run)
+    u_star, v_star = jax.lax.cond(
+        jnp.min(gviol) > config.tol_feas,
+        lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
+        lambda: (grid[jnp.argmin(gviol)], jnp.min(gviol)))
+    return _FootScan(grid, gviol, v_first, u_star, v_star)
+
+
 def _foot_violation(ctx, config, feet):
     """Largest pedestrian-constraint violation (m) for each first foot placement ``feet:
     (K,)``; ``-1`` with no pedestrian, ``1e30`` where non-finite."""
@@ -583,11 +633,11 @@ def _foot_violation(ctx, config, feet):
 
 def _foot_grid(ctx, config, lo, hi, extra):
     """``config.grid_points`` values of ``u_f0`` across its bounds (clipped to ``[lo, hi]``)
-    followed by ``extra``, and their violations."""
+    followed by ``extra (S,)``, and their violations."""
     lip = config.lip
     grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points,
                         dtype=ctx.x0.dtype)
-    grid = jnp.concatenate([jnp.clip(grid, lo, hi), jnp.reshape(extra, (1,))])
+    grid = jnp.concatenate([jnp.clip(grid, lo, hi), jnp.reshape(extra, (-1,))])
     return grid, _foot_violation(ctx, config, grid)
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -247,7 +247,13 @@ def _randomise(sim: Sim, tc: TrialConfig, key, trials, horizon_s):
 class TrialResult(NamedTuple):
     """Per-trial outputs (numpy): ``plans (B, N+1, 4)``, ``actual (B, N+1, 4)`` robot
     (x, y, v, yaw) at contacts, ``fell (B,)``, ``fall_time (B,)``, ``trace (B, S, 6)``
-    (t, com x, com y, sagittal v, yaw, pelvis z), ``timing`` dict."""
+    (t, com x, com y, sagittal v, yaw, pelvis z; trace sample ``s`` is tick
+    ``s * TrialConfig.log_every``), ``timing`` dict.
+
+    Only with ``run_trials(..., record_every=E)``: ``qpos_frames (R, F, nq)`` the full ``qpos``
+    of the recorded trials ``qpos_trials (R,)`` at ticks ``0, E, 2E, ...`` (frame ``f`` is the
+    state at ``qpos_t[f] = f E dt`` seconds, before that tick's physics step; the same state
+    the trace sees at that tick), else ``None``."""
 
     plans: np.ndarray
     actual: np.ndarray
@@ -255,6 +261,9 @@ class TrialResult(NamedTuple):
     fall_time: np.ndarray
     trace: np.ndarray
     timing: dict
+    qpos_frames: np.ndarray | None = None
+    qpos_trials: np.ndarray | None = None
+    qpos_t: np.ndarray | None = None
 
 
 def _horizon_ticks(sim, steps):
@@ -270,9 +279,17 @@ def run_trials(
     backend: str = "c",
     progress: bool = True,
     randomise: bool = True,
+    record_every: int | None = None,
+    record_trials: Sequence[int] = (0,),
 ) -> TrialResult:
     """Simulate ``plans (B, N+1, 4)`` closed loop; ``backend`` ``"c"`` (C MuJoCo physics,
-    batched JAX controller) or ``"mjx"`` (everything in one jitted scan)."""
+    batched JAX controller) or ``"mjx"`` (everything in one jitted scan).
+
+    ``record_every``: if given, store the full ``qpos`` of the trials ``record_trials`` every
+    ``record_every`` physics ticks (33 ticks at 1 kHz is about 30 frames per second) in
+    ``TrialResult.qpos_frames`` (for :func:`zonojax.fullorder.render_clip`); ``None`` (default)
+    records nothing (the recording code is not traced or run).  Memory: ``len(record_trials) x
+    ticks / record_every x nq`` floats (10 s, every tick, one trial: 10 000 x 61)."""
     plans = jnp.asarray(plans, jnp.float32)
     if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
         raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")
@@ -280,6 +297,14 @@ def run_trials(
         raise ValueError(f"backend must be 'c' or 'mjx', got {backend!r}")
     key = jax.random.PRNGKey(0) if key is None else key
     B, n1 = plans.shape[0], plans.shape[1]
+    rec = None
+    if record_every is not None:
+        if int(record_every) != record_every or record_every < 1:
+            raise ValueError(f"record_every must be a positive integer, got {record_every!r}")
+        idx = tuple(int(b) for b in record_trials)
+        if not idx or any(not 0 <= b < B for b in idx):
+            raise ValueError(f"record_trials must be indices in [0, {B}), got {record_trials!r}")
+        rec = (int(record_every), idx)
     m = sim.model
     dt = m.opt.timestep
     ticks = _horizon_ticks(sim, n1 - 1)
@@ -315,15 +340,19 @@ def run_trials(
         return _tick(sim, tc, cr, qp, qv, pl, pu, dt, c, v)
 
     tick_b = jax.vmap(tick_one)
-    if backend == "c":
-        return _run_c(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
-    return _run_mjx(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress)
+    run = _run_c if backend == "c" else _run_mjx
+    return run(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress, rec)
 
 
-def _finish(plans, carry, traces, timing):
+def _finish(plans, carry, traces, timing, rec=None, frames=None, dt=None):
     actual = np.asarray(carry.log)
     logged = np.asarray(carry.logged)
     actual = np.where(logged[..., None], actual, np.nan)
+    extra = ()
+    if rec is not None:
+        every, idx = rec
+        frames = np.asarray(frames, np.float64)
+        extra = (frames, np.asarray(idx), np.arange(frames.shape[1]) * every * dt)
     return TrialResult(
         np.asarray(plans),
         actual,
@@ -331,12 +360,21 @@ def _finish(plans, carry, traces, timing):
         np.asarray(carry.fall_time),
         traces,
         timing,
+        *extra,
     )
 
 
-def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
+def _n_frames(ticks, every):
+    return -(-ticks // every)  # frames at ticks 0, every, 2 every, ... < ticks
+
+
+def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress, rec=None):
     m = sim.model
     datas = [mujoco.MjData(m) for _ in range(q0.shape[0])]
+    frames = None
+    if rec is not None:
+        every, idx = rec
+        frames = np.empty((len(idx), _n_frames(ticks, every), m.nq))
     for d, q, v in zip(datas, q0, v0):
         d.qpos[:] = q
         d.qvel[:] = v
@@ -354,6 +392,9 @@ def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
     t_compile = time.perf_counter() - t_start
     t_run = time.perf_counter()
     for i in range(ticks):
+        if frames is not None and i % every == 0:  # the state at tick i, before its step
+            for r, b in enumerate(idx):
+                frames[r, i // every] = datas[b].qpos
         ctrl_np, xfrc_np = np.asarray(ctrl, np.float64), np.asarray(xfrc, np.float64)
         for b, d in enumerate(datas):
             d.ctrl[:] = ctrl_np[b]
@@ -375,10 +416,10 @@ def _run_c(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
         "run_s": t_run,
         "env_steps": ticks * len(datas),
     }
-    return _finish(plans, carry, np.stack(traces, 1), timing)
+    return _finish(plans, carry, np.stack(traces, 1), timing, rec, frames, m.opt.timestep)
 
 
-def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
+def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress, rec=None):
     from mujoco import mjx
 
     m = sim.model
@@ -392,12 +433,23 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
     data = jax.vmap(lambda d: mjx.forward(mx, d))(data)
     every = tc.log_every
     blocks = ticks // every
+    buf = None  # recorded frames (F, R, nq), written in place at ticks 0, E, 2E, ...
+    if rec is not None:
+        r_every, r_idx = rec
+        r_idx_a = jnp.asarray(r_idx)
+        n_fr = _n_frames(blocks * every, r_every)
+        buf = jnp.zeros((n_fr, len(r_idx), m.nq), dtype)
 
-    def physics(carry_data, _):
-        cr, d = carry_data
+    def physics(carry_data, blk):
+        cr, d, buf = carry_data
 
         def one(i, cd):
-            cr, d = cd
+            cr, d, buf = cd
+            if buf is not None:  # static: the unrecorded program is unchanged
+                g = blk * every + i
+                f = jnp.minimum(g // r_every, n_fr - 1)
+                q = jnp.where(g % r_every == 0, d.qpos[r_idx_a], buf[f])
+                buf = jax.lax.dynamic_update_index_in_dim(buf, q, f, 0)
             cr, ctrl, xfrc, _ = tick_b(
                 cr, d.qpos, d.qvel, plans, push, d.xipos, d.cvel, d.subtree_com
             )
@@ -406,19 +458,20 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
                 xfrc_applied=d.xfrc_applied.at[:, 1].set(xfrc.astype(dtype)),
             )
             d = jax.vmap(lambda dd: mjx.step(mx, dd))(d)
-            return cr, d
+            return cr, d, buf
 
         _, _, _, tr = tick_b(cr, d.qpos, d.qvel, plans, push, d.xipos, d.cvel, d.subtree_com)
-        cr, d = jax.lax.fori_loop(0, every, one, (cr, d))
-        return (cr, d), tr
+        cr, d, buf = jax.lax.fori_loop(0, every, one, (cr, d, buf))
+        return (cr, d, buf), tr
 
     @jax.jit
-    def run(cr, d):
-        (cr, d), trs = jax.lax.scan(physics, (cr, d), None, length=blocks)
-        return cr, d, trs
+    def run(cr, d, buf):
+        xs = None if buf is None else jnp.arange(blocks)  # block index, only for recording
+        (cr, d, buf), trs = jax.lax.scan(physics, (cr, d, buf), xs, length=blocks)
+        return cr, d, trs, buf
 
     t0 = time.perf_counter()
-    compiled = run.lower(carry, data).compile()
+    compiled = run.lower(carry, data, buf).compile()
     t_compile = time.perf_counter() - t0
     if progress:
         print(
@@ -426,7 +479,7 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
             flush=True,
         )
     t0 = time.perf_counter()
-    cr, _d, trs = compiled(carry, data)
+    cr, _d, trs, buf = compiled(carry, data, buf)
     jax.block_until_ready(trs)
     t_run = time.perf_counter() - t0
     timing = {
@@ -435,7 +488,10 @@ def _run_mjx(sim, tc, carry, q0, v0, plans, push, tick_b, ticks, progress):
         "run_s": t_run,
         "env_steps": blocks * every * B,
     }
-    return _finish(plans, cr, np.swapaxes(np.asarray(trs), 0, 1), timing)
+    frames = None if buf is None else np.swapaxes(np.asarray(buf), 0, 1)
+    return _finish(
+        plans, cr, np.swapaxes(np.asarray(trs), 0, 1), timing, rec, frames, m.opt.timestep
+    )
 
 
 def tracking_metrics(res: TrialResult) -> dict:

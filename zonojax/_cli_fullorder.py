@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -55,7 +56,31 @@ def register(subparsers) -> None:
     p.add_argument(
         "--out", type=Path, default=None, help="folder for the tracking figure and trial data"
     )
+    p.add_argument(
+        "--clip",
+        type=Path,
+        default=None,
+        help="render one trial as an animated GIF here (offscreen MuJoCo; MUJOCO_GL=egl or osmesa)",
+    )
+    p.add_argument("--clip-trial", type=int, default=0, help="which trial --clip renders")
+    p.add_argument(
+        "--clip-fps",
+        type=float,
+        default=20.0,
+        help="clip frame rate (a frame every round(1 / (fps dt)) physics ticks)",
+    )
+    p.add_argument("--clip-size", default="320x240", help="clip WIDTHxHEIGHT in pixels")
     p.set_defaults(func=run)
+
+
+def _clip_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--clip-size must be WIDTHxHEIGHT, e.g. 320x240, got {text!r}") from None
+    if w < 16 or h < 16:
+        raise ValueError(f"--clip-size must be at least 16x16, got {text!r}")
+    return w, h
 
 
 def run(args) -> int:
@@ -74,6 +99,22 @@ def run(args) -> int:
     if args.trials < 1 or args.steps < 2:
         raise ValueError("--trials must be >= 1 and --steps >= 2")
     path = resolve_model_path(args.digit_model)
+    record_every = None
+    if args.clip is not None:
+        from zonojax.fullorder._render import ensure_gl
+
+        if args.clip.suffix.lower() != ".gif":
+            raise ValueError(f"--clip writes a GIF: give a .gif path, got {str(args.clip)!r}")
+        if not 0 <= args.clip_trial < args.trials:
+            raise ValueError(f"--clip-trial must be in [0, {args.trials}), got {args.clip_trial}")
+        if not args.clip_fps > 0:
+            raise ValueError(f"--clip-fps must be positive, got {args.clip_fps}")
+        clip_w, clip_h = _clip_size(args.clip_size)
+        try:  # fail before the (long) simulation if rendering cannot work
+            ensure_gl(clip_w, clip_h)
+        except RuntimeError as err:
+            print(f"zonojax full-order: error: --clip: {err}", file=sys.stderr)
+            return 2
     backend = args.backend
     if backend == "auto":
         backend = "mjx" if jax.default_backend() == "gpu" else "c"
@@ -106,11 +147,21 @@ def run(args) -> int:
             max_turn=math.radians(args.max_turn_deg),
         )
     tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force)
+    if args.clip is not None:
+        record_every = max(1, round(1.0 / (args.clip_fps * sim.model.opt.timestep)))
     print(
         f"full-order: {args.trials} trials x {plans.shape[1] - 1} steps, backend {backend}",
         flush=True,
     )
-    res = run_trials(sim, plans, jax.random.fold_in(key, 2), tc, backend=backend)
+    res = run_trials(
+        sim,
+        plans,
+        jax.random.fold_in(key, 2),
+        tc,
+        backend=backend,
+        record_every=record_every,
+        record_trials=(args.clip_trial,),
+    )
     metrics = tracking_metrics(res)
     metrics.update(
         steps=int(plans.shape[1] - 1),
@@ -128,6 +179,25 @@ def run(args) -> int:
         metrics.update(speed_mps=args.speed, max_turn_deg=args.max_turn_deg)
     elif args.plan_source == "esn-mpc":
         metrics.update(pedestrians=args.pedestrians, crowd=args.crowd, v_max_mps=args.v_max)
+    if args.clip is not None:
+        from zonojax.fullorder._render import render_clip
+
+        k = args.clip_trial
+        n_frames = res.qpos_frames.shape[1]
+        print(f"rendering trial {k}: {n_frames} frames {clip_w}x{clip_h}", flush=True)
+        clip = render_clip(
+            sim.model,
+            res.qpos_frames[0],
+            args.clip,
+            clip_w,
+            clip_h,
+            fps=1.0 / (record_every * sim.model.opt.timestep),
+            markers=res.plans[k][:, :2],
+            times=res.qpos_t,
+        )
+        clip.update(trial=k, fell=bool(res.fell[k]))
+        metrics["clip"] = clip
+        print(f"wrote {args.clip} ({clip['bytes'] / 1e6:.2f} MB, render {clip['render_s']:.1f} s)")
     print(json.dumps(metrics, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -141,6 +211,9 @@ def run(args) -> int:
             fell=res.fell,
             fall_time=res.fall_time,
             trace=res.trace,
+            **({} if res.qpos_frames is None else {"qpos_frames": res.qpos_frames,
+                                                    "qpos_trials": res.qpos_trials,
+                                                    "qpos_t": res.qpos_t}),
         )
         try:
             from zonojax.fullorder._figure import plot_tracking

@@ -24,6 +24,7 @@ from zonojax.fullorder._model import (
     resolve_model_path,
 )
 from zonojax.fullorder._plans import esn_mpc_plans, to_start_frame
+from zonojax.fullorder._render import ensure_gl, render_clip, render_frames, write_gif
 from zonojax.fullorder._sim import (
     Sim,
     TrialConfig,
@@ -51,6 +52,7 @@ __all__ = [
     "alip_placement",
     "control",
     "default_plans",
+    "ensure_gl",
     "esn_mpc_plans",
     "foot_jacobian",
     "foot_pose",
@@ -63,10 +65,13 @@ __all__ = [
     "make_setup",
     "make_sim",
     "measure",
+    "render_clip",
+    "render_frames",
     "resolve_model_path",
     "run_standing",
     "run_trials",
     "standing_qpos",
     "to_start_frame",
     "tracking_metrics",
+    "write_gif",
 ]

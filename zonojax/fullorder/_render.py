@@ -1,0 +1,254 @@
+"""Offscreen rendering of recorded full-order trials: an animated GIF, tracking camera.
+
+``run_trials(..., record_every=E)`` stores ``qpos`` frames; :func:`render_clip` draws them with
+MuJoCo's classic OpenGL renderer into an off-screen buffer and writes a GIF with Pillow.
+
+OpenGL backend.  ``import mujoco`` reads ``MUJOCO_GL`` once and binds
+``mujoco.gl_context.GLContext`` to GLFW when it is unset, which needs a display; by the time
+this module runs, ``zonojax.fullorder`` has already imported ``mujoco``.  So this module does
+not go through ``mujoco.Renderer``: it picks the GL context class itself from ``MUJOCO_GL``
+at call time (``egl`` if unset, and it sets ``MUJOCO_GL=egl`` in the environment so child
+processes agree), then drives ``MjvScene``/``MjrContext``/``mjr_render`` directly.
+``egl`` works headless on a GPU host and, through Mesa's EGL, on a CPU-only machine;
+``osmesa`` is the software fallback where Mesa's OSMesa library is installed.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import platform
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+_HINT = (
+    "set MUJOCO_GL=egl (GPU driver or Mesa EGL; the default when unset) or MUJOCO_GL=osmesa "
+    "(software Mesa), and install the matching library (libEGL / libOSMesa)"
+)
+_GL = {}  # backend name -> GL context (one per process; EGL contexts are surface-less)
+
+
+def gl_backend() -> str:
+    """The OpenGL backend :func:`render_frames` will use: ``$MUJOCO_GL``, or ``egl`` if unset
+    (in which case ``MUJOCO_GL=egl`` is also set in ``os.environ``)."""
+    name = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if not name:
+        name = "egl"
+        os.environ["MUJOCO_GL"] = name
+    return name
+
+
+def _gl_context(width: int, height: int):
+    name = gl_backend()
+    if name in _GL:
+        return _GL[name]
+    if name in ("disable", "disabled", "off", "false", "0"):
+        raise RuntimeError(f"rendering is disabled (MUJOCO_GL={name!r}); {_HINT}")
+    if name not in ("egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true", "1"):
+        raise RuntimeError(f"unknown MUJOCO_GL={name!r}; {_HINT}")
+    if (
+        name not in ("egl", "osmesa")
+        and platform.system() == "Linux"
+        and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    ):
+        # a GLFW window needs a display; without one MuJoCo's context creation fails in a way
+        # that leaves the process unable to render at all, so refuse before trying
+        raise RuntimeError(f"MUJOCO_GL={name!r} needs a display (none set); {_HINT}")
+    try:
+        if name == "egl":
+            from mujoco.egl import GLContext
+        elif name == "osmesa":
+            from mujoco.osmesa import GLContext
+            from OpenGL import osmesa
+
+            # without libOSMesa, mujoco's GLContext fails half-built and its __del__ raises
+            # later, at a random garbage collection; check first, as PyOpenGL suggests
+            if not bool(osmesa.OSMesaCreateContextExt):
+                raise OSError("libOSMesa (OSMesaCreateContextExt) not found")
+        else:
+            from mujoco.glfw import GLContext
+        ctx = GLContext(width, height)
+        ctx.make_current()
+    except Exception as err:  # ImportError, OSError, OpenGL's GLError, RuntimeError, ...
+        raise RuntimeError(
+            f"could not create an OpenGL context with MUJOCO_GL={name!r} "
+            f"({type(err).__name__}: {err}); {_HINT}"
+        ) from err
+    _GL[name] = ctx
+    return ctx
+
+
+def ensure_gl(width: int = 320, height: int = 240) -> str:
+    """Create (once per process) the off-screen OpenGL context; returns the backend name.
+    ``RuntimeError`` naming ``MUJOCO_GL=egl`` / ``osmesa`` if none works (call it before a
+    long simulation whose clip you want)."""
+    _gl_context(width, height)
+    return gl_backend()
+
+
+def _smooth(xy: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average along axis 0 with edge padding (camera follows without sway)."""
+    if window <= 1 or xy.shape[0] < 2:
+        return xy
+    pad = window // 2
+    p = np.concatenate([np.repeat(xy[:1], pad, 0), xy, np.repeat(xy[-1:], window - 1 - pad, 0)])
+    c = np.cumsum(np.concatenate([np.zeros((1,) + xy.shape[1:]), p]), 0)
+    return (c[window:] - c[:-window]) / window
+
+
+def render_frames(
+    model: mujoco.MjModel,
+    qpos_frames,
+    width: int = 320,
+    height: int = 240,
+    camera: str | int = "tracking",
+    *,
+    distance: float = 3.5,
+    azimuth: float = 75.0,
+    elevation: float = -10.0,
+    lookat_height: float = 0.75,
+    smooth_s: float = 0.8,
+    fps: float = 20.0,
+    markers=None,
+    times=None,
+) -> np.ndarray:
+    """RGB frames ``(F, height, width, 3) uint8`` of ``qpos_frames (F, nq)`` on ``model``.
+
+    ``camera="tracking"``: a free camera looking at the pelvis (``qpos[:2]``, moving average
+    over ``smooth_s`` seconds so the view does not sway with the steps) at height
+    ``lookat_height``, from ``distance`` m, ``azimuth``/``elevation`` degrees (MuJoCo's
+    convention: azimuth 90 looks along +y, so +x runs to the right; the default 75 is a side
+    view from slightly behind while the robot walks along +x).  A string or int otherwise names a model camera
+    (e.g. Digit's ``"track"``).  ``markers (K, 2 or 3)``: world points drawn as small discs on
+    the floor (e.g. the plan's CoM positions at foot contacts).  ``times (F,)``: seconds,
+    printed in the top-left corner.
+    """
+    q = np.asarray(qpos_frames, np.float64)
+    if q.ndim != 2 or q.shape[1] != model.nq:
+        raise ValueError(f"qpos_frames must be (frames, nq={model.nq}), got {q.shape}")
+    if q.shape[0] < 1:
+        raise ValueError("qpos_frames is empty")
+    width, height = int(width), int(height)
+    if width < 16 or height < 16:
+        raise ValueError(f"width and height must be >= 16, got {width}x{height}")
+    if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+        model = copy.copy(model)  # larger off-screen buffer without touching the caller's model
+        model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
+        model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+    ctx = _gl_context(width, height)
+    ctx.make_current()
+    try:
+        con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+    except Exception as err:  # mujoco.FatalError when no GL context is current
+        raise RuntimeError(f"MuJoCo could not use the OpenGL context ({err}); {_HINT}") from err
+    try:
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)
+        data = mujoco.MjData(model)
+        scn = mujoco.MjvScene(model, maxgeom=2000)
+        opt = mujoco.MjvOption()
+        cam = mujoco.MjvCamera()
+        look = None
+        if camera == "tracking":
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+            look = _smooth(q[:, :2], max(1, round(smooth_s * fps)))
+        else:
+            cid = camera if isinstance(camera, int) else model.camera(camera).id
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = cid
+        mk = None if markers is None else np.asarray(markers, np.float64)
+        rect = mujoco.MjrRect(0, 0, width, height)
+        out = np.empty((q.shape[0], height, width, 3), np.uint8)
+        px = np.empty((height, width, 3), np.uint8)
+        for f in range(q.shape[0]):
+            data.qpos[:] = q[f]
+            mujoco.mj_forward(model, data)
+            if look is not None:
+                cam.lookat[:] = (look[f, 0], look[f, 1], lookat_height)
+            mujoco.mjv_updateScene(model, data, opt, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scn)
+            if mk is not None:
+                for p in mk:
+                    if scn.ngeom >= scn.maxgeom:
+                        break
+                    z = p[2] if p.shape[0] > 2 else 0.003
+                    mujoco.mjv_initGeom(
+                        scn.geoms[scn.ngeom],
+                        mujoco.mjtGeom.mjGEOM_CYLINDER,
+                        np.array([0.035, 0.035, 0.002]),
+                        np.array([p[0], p[1], z]),
+                        np.eye(3).ravel(),
+                        np.array([0.95, 0.45, 0.1, 1.0], np.float32),
+                    )
+                    scn.ngeom += 1
+            mujoco.mjr_render(rect, scn, con)
+            if times is not None:
+                mujoco.mjr_overlay(
+                    mujoco.mjtFont.mjFONT_NORMAL,
+                    mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                    rect,
+                    f"t = {float(times[f]):4.1f} s",
+                    None,
+                    con,
+                )
+            mujoco.mjr_readPixels(px, None, rect, con)
+            out[f] = px[::-1]  # OpenGL rows run bottom-up
+        return out
+    finally:
+        con.free()
+
+
+def write_gif(frames, path, fps: float = 20.0) -> Path:
+    """Write ``frames (F, H, W, 3) uint8`` as a looping GIF (Pillow). GIF frame durations
+    are whole hundredths of a second, so 20, 25 or 50 fps play back exactly."""
+    from PIL import Image
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ims = [Image.fromarray(np.ascontiguousarray(f)) for f in np.asarray(frames)]
+    ims[0].save(
+        path,
+        save_all=True,
+        append_images=ims[1:],
+        duration=round(1000.0 / fps),
+        loop=0,
+        optimize=True,
+    )
+    return path
+
+
+def render_clip(
+    model: mujoco.MjModel,
+    qpos_frames,
+    path,
+    width: int = 320,
+    height: int = 240,
+    fps: float = 20.0,
+    camera: str | int = "tracking",
+    **kwargs,
+) -> dict:
+    """Render ``qpos_frames (F, nq)`` (one trial of ``TrialResult.qpos_frames``, recorded
+    every ``1 / (fps dt)`` ticks for real-time playback) on ``model`` (use ``sim.model``, the
+    adapted model the trials ran on) and write an animated GIF to ``path``.
+
+    ``kwargs`` go to :func:`render_frames` (``markers``, ``times``, camera placement).
+    Raises ``RuntimeError`` naming ``MUJOCO_GL=egl`` / ``osmesa`` if no OpenGL backend works.
+    Returns ``{"path", "frames", "width", "height", "fps", "render_s", "write_s", "bytes"}``.
+    """
+    t0 = time.perf_counter()
+    frames = render_frames(model, qpos_frames, width, height, camera, fps=fps, **kwargs)
+    t1 = time.perf_counter()
+    path = write_gif(frames, path, fps)
+    t2 = time.perf_counter()
+    return {
+        "path": str(path),
+        "frames": int(frames.shape[0]),
+        "width": int(width),
+        "height": int(height),
+        "fps": float(fps),
+        "render_s": t1 - t0,
+        "write_s": t2 - t1,
+        "bytes": path.stat().st_size,
+    }

@@ -39,3 +39,36 @@ def test_esn_mpc_plans_are_lip_trajectories_within_bounds():
             want = lip.step(params, jnp.asarray(x[t]), res.trajectory.u[i, t])
             np.testing.assert_allclose(x[t + 1], want, atol=1e-4)
     assert plans[..., 2].max() <= 0.6 + 0.02 + 1e-5 and plans[..., 2].min() >= -0.12 - 1e-5
+
+
+def test_pedestrians_move_with_the_plan():
+    """A 'pedestrian' walking exactly on the navigation robot's states lands on the plan
+    states as run_trials places them (start frame, then the robot's start pose), at the
+    contact times; absent slots are NaN; positions are linear in between."""
+    from zonojax.fullorder import pedestrians_on_trial
+
+    params = lip.LIPParams()
+    rng = np.random.default_rng(1)
+    us = jnp.asarray(rng.uniform(params.u_lower, params.u_upper, (5, 2)), jnp.float32)
+    robot = np.asarray(lip.rollout(params, jnp.array([2.0, -1.0, 0.3, 0.7]), us))
+    local = to_start_frame(robot[None])[0]
+    start = np.array([0.3, -0.2, 0.0, -0.4])  # the robot's initial CoM and heading
+    c, s = np.cos(start[3]), np.sin(start[3])
+    moved = np.stack(
+        [
+            c * local[:, 0] - s * local[:, 1] + start[0],
+            s * local[:, 0] + c * local[:, 1] + start[1],
+        ],
+        -1,
+    )
+    peds = np.stack([robot[:, :2], robot[:, :2] + 1.0], 1)  # (T + 1, 2, 2)
+    valid = np.ones((6, 2), bool)
+    valid[3, 1] = False
+    tj = np.concatenate([[0.0], 0.4 * (np.arange(1, 6) - 0.5)])
+    out = pedestrians_on_trial(robot, peds, valid, start, tj)
+    np.testing.assert_allclose(out[:, 0], moved, atol=1e-5)
+    assert np.isnan(out[3, 1]).all() and np.isfinite(out[4, 1]).all()
+    mid = pedestrians_on_trial(robot, peds, valid, start, [(tj[1] + tj[2]) / 2])
+    np.testing.assert_allclose(mid[0, 0], (moved[1] + moved[2]) / 2, atol=1e-5)
+    with pytest.raises(ValueError, match="ped_positions"):
+        pedestrians_on_trial(robot, peds[:3], valid, start, tj)

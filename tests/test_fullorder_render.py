@@ -150,6 +150,12 @@ def test_tracking_camera_follows_the_pelvis(sim, rec):
     a = render_frames(sim.model, q, 96, 72, smooth_s=0.0)[0].astype(float)
     b = render_frames(sim.model, q2, 96, 72, smooth_s=0.0)[0].astype(float)
     assert np.abs(a - b).mean() < 2.0
+    # a pedestrian capsule next to the robot shows up; an absent (NaN) one does not
+    near = np.array([[[q[0, 0] + 0.8, q[0, 1] - 0.6], [np.nan, np.nan]]])
+    p = render_frames(sim.model, q, 96, 72, smooth_s=0.0, people=near)[0].astype(float)
+    assert np.abs(p - a).mean() > 1.0
+    gone = render_frames(sim.model, q, 96, 72, smooth_s=0.0, people=near[:, 1:])[0]
+    np.testing.assert_array_equal(gone, a.astype(np.uint8))
     # a model camera by name (Digit's "track" camera, which moves with the pelvis)
     c = render_frames(sim.model, q2, 96, 72, camera="track")[0].astype(float)
     assert c.std() > 5.0

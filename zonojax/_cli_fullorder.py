@@ -126,7 +126,7 @@ def run(args) -> int:
     if args.plan_source == "esn-mpc":
         from zonojax.fullorder._plans import esn_mpc_plans
 
-        plans, _ = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
+        plans, nav = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
                                  crowd=args.crowd, v_max=args.v_max, seed=args.seed)
     elif args.plan is not None:
         plans = np.load(args.plan)
@@ -183,6 +183,18 @@ def run(args) -> int:
         from zonojax.fullorder._render import render_clip
 
         k = args.clip_trial
+        people = None
+        if args.plan_source == "esn-mpc":  # the crowd the plan was made in, moved like it
+            from zonojax.fullorder._plans import pedestrians_on_trial
+
+            tj = nav.trajectory
+            people = pedestrians_on_trial(
+                np.asarray(tj.robot[k]),
+                np.asarray(tj.ped_positions[k]),
+                np.asarray(tj.ped_valid[k]),
+                res.plans[k, 0],
+                res.qpos_t,
+            )
         n_frames = res.qpos_frames.shape[1]
         print(f"rendering trial {k}: {n_frames} frames {clip_w}x{clip_h}", flush=True)
         clip = render_clip(
@@ -193,6 +205,7 @@ def run(args) -> int:
             clip_h,
             fps=1.0 / (record_every * sim.model.opt.timestep),
             markers=res.plans[k][:, :2],
+            people=people,
             times=res.qpos_t,
         )
         clip.update(trial=k, fell=bool(res.fell[k]))

@@ -23,7 +23,7 @@ from zonojax.fullorder._model import (
     load_spec,
     resolve_model_path,
 )
-from zonojax.fullorder._plans import esn_mpc_plans, to_start_frame
+from zonojax.fullorder._plans import esn_mpc_plans, pedestrians_on_trial, to_start_frame
 from zonojax.fullorder._render import ensure_gl, render_clip, render_frames, write_gif
 from zonojax.fullorder._sim import (
     Sim,
@@ -65,6 +65,7 @@ __all__ = [
     "make_setup",
     "make_sim",
     "measure",
+    "pedestrians_on_trial",
     "render_clip",
     "render_frames",
     "resolve_model_path",

@@ -50,3 +50,39 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     res = V.run_trials(env, V.make_crowd(crowd, holdout), planner, jax.random.PRNGKey(seed),
                        n_trials, progress=progress, label="[esn-mpc plans] ")
     return to_start_frame(np.asarray(res.trajectory.robot)), res
+
+
+def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_time: float = 0.4):
+    """One navigation trial's pedestrians in a full-order trial's world frame, at ``times``.
+
+    ``robot (T + 1, 4)``, ``ped_positions (T + 1, P, 2)``, ``ped_valid (T + 1, P)``: the
+    navigation record (``result.trajectory`` of :func:`esn_mpc_plans`, one trial); ``start
+    (4,)``: that trial's plan state 0 as :func:`zonojax.fullorder.run_trials` placed it
+    (``TrialResult.plans[k, 0]``: the robot's initial CoM and heading); ``times (F,)`` s, e.g.
+    ``TrialResult.qpos_t``.  The crowd gets the same rigid motion as the plan (navigation
+    frame -> start frame -> robot), and navigation instant ``j`` is put at full-order time
+    ``t_j`` (0, then foot contact ``j`` at ``step_time (j - 1/2)``: where plan state ``j`` is
+    compared with the robot); positions are linear in between.  Returns ``(F, P, 2)``, NaN
+    where a slot holds no pedestrian.
+    """
+    r = np.asarray(robot, np.float64)
+    g = np.asarray(ped_positions, np.float64)
+    ok = np.asarray(ped_valid, bool)
+    if r.ndim != 2 or g.shape[:1] != r.shape[:1] or g.shape[:2] != ok.shape or g.shape[2] != 2:
+        raise ValueError(
+            f"need robot (T+1, 4), ped_positions (T+1, P, 2), ped_valid (T+1, P); got "
+            f"{r.shape}, {g.shape}, {ok.shape}"
+        )
+    th0, ths = r[0, 3], float(start[3])
+    c0, s0 = np.cos(th0), np.sin(th0)
+    d = g - r[0, :2]
+    lx, ly = c0 * d[..., 0] + s0 * d[..., 1], -s0 * d[..., 0] + c0 * d[..., 1]
+    cs, ss = np.cos(ths), np.sin(ths)
+    w = np.stack([cs * lx - ss * ly + start[0], ss * lx + cs * ly + start[1]], -1)
+    w = np.where(ok[..., None], w, np.nan)
+    n = r.shape[0]
+    tj = np.concatenate([[0.0], step_time * (np.arange(1, n) - 0.5)])
+    t = np.clip(np.asarray(times, np.float64), tj[0], tj[-1])
+    i = np.clip(np.searchsorted(tj, t, side="right") - 1, 0, n - 2)
+    a = ((t - tj[i]) / (tj[i + 1] - tj[i]))[:, None, None]
+    return (1 - a) * w[i] + a * w[i + 1]  # NaN if either end is absent

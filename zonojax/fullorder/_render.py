@@ -89,6 +89,19 @@ def ensure_gl(width: int = 320, height: int = 240) -> str:
     return gl_backend()
 
 
+def _add_geom(scn, kind, size, pos, rgba):
+    """Append one decoration geom (z-axis up) to the scene."""
+    mujoco.mjv_initGeom(
+        scn.geoms[scn.ngeom],
+        kind,
+        np.asarray(size, np.float64),
+        np.asarray(pos, np.float64),
+        np.eye(3).ravel(),
+        np.asarray(rgba, np.float32),
+    )
+    scn.ngeom += 1
+
+
 def _smooth(xy: np.ndarray, window: int) -> np.ndarray:
     """Centred moving average along axis 0 with edge padding (camera follows without sway)."""
     if window <= 1 or xy.shape[0] < 2:
@@ -113,6 +126,7 @@ def render_frames(
     smooth_s: float = 0.8,
     fps: float = 20.0,
     markers=None,
+    people=None,
     times=None,
 ) -> np.ndarray:
     """RGB frames ``(F, height, width, 3) uint8`` of ``qpos_frames (F, nq)`` on ``model``.
@@ -123,8 +137,10 @@ def render_frames(
     convention: azimuth 90 looks along +y, so +x runs to the right; the default 75 is a side
     view from slightly behind while the robot walks along +x).  A string or int otherwise names a model camera
     (e.g. Digit's ``"track"``).  ``markers (K, 2 or 3)``: world points drawn as small discs on
-    the floor (e.g. the plan's CoM positions at foot contacts).  ``times (F,)``: seconds,
-    printed in the top-left corner.
+    the floor (e.g. the plan's CoM positions at foot contacts).  ``people (F, P, 2)``: per
+    frame, pedestrians drawn as 1.7 m capsules of radius 0.22 m (NaN = absent; see
+    :func:`zonojax.fullorder.pedestrians_on_trial`).  ``times (F,)``: seconds, printed in the
+    top-left corner.
     """
     q = np.asarray(qpos_frames, np.float64)
     if q.ndim != 2 or q.shape[1] != model.nq:
@@ -160,6 +176,9 @@ def render_frames(
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = cid
         mk = None if markers is None else np.asarray(markers, np.float64)
+        ppl = None if people is None else np.asarray(people, np.float64)
+        if ppl is not None and (ppl.ndim != 3 or ppl.shape[0] != q.shape[0] or ppl.shape[2] != 2):
+            raise ValueError(f"people must be (frames={q.shape[0]}, P, 2), got {ppl.shape}")
         rect = mujoco.MjrRect(0, 0, width, height)
         out = np.empty((q.shape[0], height, width, 3), np.uint8)
         px = np.empty((height, width, 3), np.uint8)
@@ -174,15 +193,24 @@ def render_frames(
                     if scn.ngeom >= scn.maxgeom:
                         break
                     z = p[2] if p.shape[0] > 2 else 0.003
-                    mujoco.mjv_initGeom(
-                        scn.geoms[scn.ngeom],
+                    _add_geom(
+                        scn,
                         mujoco.mjtGeom.mjGEOM_CYLINDER,
-                        np.array([0.035, 0.035, 0.002]),
-                        np.array([p[0], p[1], z]),
-                        np.eye(3).ravel(),
-                        np.array([0.95, 0.45, 0.1, 1.0], np.float32),
+                        (0.035, 0.035, 0.002),
+                        (p[0], p[1], z),
+                        (0.95, 0.45, 0.1, 1.0),
                     )
-                    scn.ngeom += 1
+            if ppl is not None:
+                for p in ppl[f]:
+                    if scn.ngeom >= scn.maxgeom or not np.all(np.isfinite(p)):
+                        continue
+                    _add_geom(
+                        scn,
+                        mujoco.mjtGeom.mjGEOM_CAPSULE,
+                        (0.22, 0.63, 0.0),
+                        (p[0], p[1], 0.85),
+                        (0.25, 0.45, 0.85, 1.0),
+                    )
             mujoco.mjr_render(rect, scn, con)
             if times is not None:
                 mujoco.mjr_overlay(

@@ -128,6 +128,8 @@ def render_frames(
     markers=None,
     people=None,
     times=None,
+    shadow_size: int | None = 1024,
+    antialias: bool = True,
 ) -> np.ndarray:
     """RGB frames ``(F, height, width, 3) uint8`` of ``qpos_frames (F, nq)`` on ``model``.
 
@@ -140,7 +142,10 @@ def render_frames(
     the floor (e.g. the plan's CoM positions at foot contacts).  ``people (F, P, 2)``: per
     frame, pedestrians drawn as 1.7 m capsules of radius 0.22 m (NaN = absent; see
     :func:`zonojax.fullorder.pedestrians_on_trial`).  ``times (F,)``: seconds, printed in the
-    top-left corner.
+    top-left corner.  ``shadow_size``: shadow-map resolution (the model's 4096 costs about
+    twice the time per frame in software GL for no visible difference at clip sizes; ``None``
+    keeps the model's); ``antialias=False`` drops the 4x multisampling (about half the time
+    again, visibly jaggier).  Only a copy of ``model`` is changed.
     """
     q = np.asarray(qpos_frames, np.float64)
     if q.ndim != 2 or q.shape[1] != model.nq:
@@ -150,10 +155,13 @@ def render_frames(
     width, height = int(width), int(height)
     if width < 16 or height < 16:
         raise ValueError(f"width and height must be >= 16, got {width}x{height}")
-    if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
-        model = copy.copy(model)  # larger off-screen buffer without touching the caller's model
-        model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
-        model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+    model = copy.copy(model)  # visual settings below must not touch the caller's model
+    model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
+    model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+    if shadow_size is not None:
+        model.vis.quality.shadowsize = min(int(shadow_size), model.vis.quality.shadowsize)
+    if not antialias:
+        model.vis.quality.offsamples = 0
     ctx = _gl_context(width, height)
     ctx.make_current()
     try:

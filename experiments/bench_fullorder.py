@@ -160,7 +160,7 @@ def main(argv=None):
         if args.closed_loop:
             setup, cfg = sim.setup, sim.cfg
             cs = jax.vmap(lambda _: cs0)(jnp.arange(B))
-            cmd = Command(jnp.zeros(B, jnp.float32), jnp.zeros(B, jnp.float32))
+            cmd = Command(*(jnp.zeros(B, jnp.float32) for _ in range(3)))
             ctl = jax.vmap(lambda c, qp, qv, cm: control(setup, cfg, c, qp, qv, cm, m.opt.timestep))  # noqa: B023
 
             @jax.jit

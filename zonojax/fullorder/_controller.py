@@ -45,6 +45,7 @@ from zonojax.fullorder._kinematics import (
     rot_z,
 )
 
+START_PHASE = 0.5  # walking starts half-way through a left-stance step
 ARM_POSE = {"shoulder-roll": -0.15, "shoulder-pitch": 1.1, "shoulder-yaw": 0.0, "elbow": -0.1}
 
 
@@ -68,6 +69,13 @@ class ControllerConfig:
     k_vel_int: float = 0.5  # per-step integral gain on the sagittal velocity error
     ik_iterations: int = 3
     max_step: float = 0.45  # m, clamp of sagittal/lateral placement relative to the CoM
+    # --- experimental switches (screened in docs/fullorder.md) ---
+    init_swing: bool = False  # first (half) step: swing trajectory from rest, not mid-swing
+    v_int_prev_goal: bool = False  # integral error vs the goal set one step earlier
+    omega_measured: bool = False  # ALIP omega from the measured CoM height
+    whole_body_com: bool = False  # sim passes the whole-body CoM state to the controller
+    com_velocity_pelvis: bool = False  # ... but ALIP keeps the pelvis velocity for l
+    com_offset_standing: bool = False  # pelvis->CoM offset taken at the standing pose
 
     def alip_lateral(self) -> float:
         """``l*`` of the periodic lateral gait: ``0.5 W w sinh(wT) / (1 + cosh(wT))`` (m/s)."""
@@ -158,6 +166,7 @@ class CtrlState(NamedTuple):
     q_ik: jax.Array
     walking: jax.Array
     v_int: jax.Array
+    v_goal: jax.Array  # (2,) sagittal goal commanded during the previous / current step
 
 
 class Command(NamedTuple):
@@ -166,6 +175,7 @@ class Command(NamedTuple):
 
     v: jax.Array
     yaw: jax.Array
+    v_lat: jax.Array | float = 0.0  # lateral velocity offset (heading frame, m/s) at contact
 
 
 def measure(setup: Setup, qpos: jax.Array, qvel: jax.Array):
@@ -193,7 +203,7 @@ def init_ctrl_state(
     yaw = jnp.arctan2(R[1, 0], R[0, 0])
     return CtrlState(
         t=jnp.asarray(
-            0.5 * step_time, qpos.dtype
+            START_PHASE * step_time, qpos.dtype
         ),  # start mid-step: CoM between the feet ~ periodic orbit
         stance=jnp.zeros((), jnp.int32),
         k=jnp.zeros((), jnp.int32),
@@ -204,24 +214,31 @@ def init_ctrl_state(
         q_ik=q,
         walking=jnp.asarray(1 if walking else 0, jnp.int32),
         v_int=jnp.zeros((), qpos.dtype),
+        v_goal=jnp.zeros(2, qpos.dtype),
     )
 
 
 def alip_placement(
-    cfg: ControllerConfig, x: jax.Array, l: jax.Array, t_left: jax.Array, l_des: jax.Array
+    cfg: ControllerConfig,
+    x: jax.Array,
+    l: jax.Array,
+    t_left: jax.Array,
+    l_des: jax.Array,
+    height=None,
 ):
     """ALIP foot placement, one axis.
 
     ``x``: CoM minus stance foot (m), ``l = L/(m H)`` (m/s) now; ``t_left`` time to the end of
     the step (s); ``l_des`` wanted at the end of the *next* step.  Returns
     ``(p, x_T, l_T)``: next foot position relative to the CoM at touchdown, and the predicted
-    CoM state at touchdown.  Closed form of ``x' = l, l' = w^2 x``.
+    CoM state at touchdown.  Closed form of ``x' = l, l' = w^2 x``, ``w = sqrt(g / height)``
+    (``height`` defaults to ``cfg.com_height``).
     """
-    w = math.sqrt(9.81 / cfg.com_height)
+    w = jnp.sqrt(9.81 / (cfg.com_height if height is None else height))
     c, s = jnp.cosh(w * t_left), jnp.sinh(w * t_left)
     x_T = c * x + s / w * l
     l_T = w * s * x + c * l
-    cT, sT = math.cosh(w * cfg.step_time), math.sinh(w * cfg.step_time)
+    cT, sT = jnp.cosh(w * cfg.step_time), jnp.sinh(w * cfg.step_time)
     x0_next = (l_des - cT * l_T) / (w * sT)
     return -x0_next, x_T, l_T
 
@@ -232,11 +249,25 @@ def _smooth(s):
 
 
 def control(
-    setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd: Command, dt: float
+    setup: Setup,
+    cfg: ControllerConfig,
+    cs: CtrlState,
+    qpos,
+    qvel,
+    cmd: Command,
+    dt: float,
+    com_state=None,
 ):
-    """One control tick: actuator controls ``(nu,)`` and the next controller state."""
+    """One control tick: actuator controls ``(nu,)`` and the next controller state.
+
+    ``com_state``: optional whole-body CoM ``(position (3,), velocity (3,))``; without it the
+    controller uses its pelvis-based estimate (pelvis + nominal offset, pelvis velocity)."""
     dtype = qpos.dtype
     p, R, com, vcom, q, dq, fp, fR = measure(setup, qpos, qvel)
+    if com_state is not None:
+        com_wb, vcom_wb = (jnp.asarray(x, dtype) for x in com_state)
+        com = com_wb
+        vcom = vcom if cfg.com_velocity_pelvis else vcom_wb
     omega = qvel[3:6]  # pelvis angular velocity, pelvis frame
     T = cfg.step_time
     walking = cs.walking > 0
@@ -269,11 +300,14 @@ def control(
     lat_sign = jnp.where(stance == 0, 1.0, -1.0)
     # integral action on the sagittal velocity at foot contact (ALIP's L ~ m z v ignores the
     # centroidal momentum of the swinging legs, which biases the velocity low)
-    v_int = cs.v_int + jnp.where(switch, cmd.v - v_loc[0], 0.0)
+    v_ref = cs.v_goal[0] if cfg.v_int_prev_goal else cmd.v
+    v_int = cs.v_int + jnp.where(switch, v_ref - v_loc[0], 0.0)
     v_int = jnp.clip(v_int, -1.0, 1.0)
-    l_des = jnp.stack([cmd.v + cfg.k_vel_int * v_int, lat_sign * cfg.alip_lateral()])
+    v_goal = jnp.where(switch, jnp.stack([cs.v_goal[1], cmd.v]), cs.v_goal.at[1].set(cmd.v))
+    l_des = jnp.stack([cmd.v + cfg.k_vel_int * v_int, lat_sign * cfg.alip_lateral() + cmd.v_lat])
     t_left = jnp.maximum(T - t, 0.0)
-    p_next, x_T, _ = alip_placement(cfg, x_rel, v_loc, t_left, l_des)
+    height = jnp.clip(com[2] - stance_pos[2], 0.6, 1.1) if cfg.omega_measured else None
+    p_next, x_T, _ = alip_placement(cfg, x_rel, v_loc, t_left, l_des, height)
     p_next = jnp.clip(p_next, -cfg.max_step, cfg.max_step)
     # lateral placement must be on the swing side
     p_next = p_next.at[1].set(
@@ -282,11 +316,15 @@ def control(
     com_T = stance_pos[:2] + Rh @ x_T
     target_xy = com_T + Rh @ p_next
     ground = stance_pos[2]
-    b = _smooth(s / 0.85)
+    # swing phase; the first (half) step starts from rest with both feet down
+    s_sw = s
+    if cfg.init_swing:
+        s_sw = jnp.where(k == 0, jnp.clip((s - START_PHASE) / (1.0 - START_PHASE), 0.0, 1.0), s)
+    b = _smooth(s_sw / 0.85)
     sw_xy = swing_start[:2] + (target_xy - swing_start[:2]) * b
     sw_z = (
         ground
-        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
+        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s_sw, 0.0, 1.0))
         + (swing_start[2] - ground) * (1 - b)
     )
     swing_target = jnp.concatenate([sw_xy, sw_z[None]])
@@ -367,6 +405,7 @@ def control(
         q_ik=jnp.stack(q_iks),
         walking=cs.walking,
         v_int=v_int,
+        v_goal=v_goal,
     )
     return ctrl, new_cs
 

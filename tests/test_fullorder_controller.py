@@ -105,3 +105,26 @@ def test_com_state_matches_mujoco_subtree():
         c, v = com_state(jnp.asarray(m.body_mass), d.xipos, d.cvel, d.subtree_com)
     np.testing.assert_allclose(c, d.subtree_com[1], atol=1e-5)
     np.testing.assert_allclose(v, d.subtree_linvel[1], atol=1e-5)
+
+
+def test_com_estimate_exact_at_standing_pose(sim):
+    """The controller's CoM estimate (pelvis + fixed offset) is the whole-body CoM at the
+    standing pose the trials start from (the offset used to come from qpos0, 3.8 cm off)."""
+    import mujoco
+
+    from zonojax.fullorder import measure
+
+    d = mujoco.MjData(sim.model)
+    d.qpos[:] = sim.qpos_stand
+    mujoco.mj_forward(sim.model, d)
+    com = measure(sim.setup, jnp.asarray(d.qpos), jnp.zeros(sim.model.nv))[2]
+    np.testing.assert_allclose(com, d.subtree_com[1], atol=1e-5)
+
+
+def test_alip_placement_height_argument():
+    """``height`` replaces ``cfg.com_height`` in w; the default is the config's."""
+    a = alip_placement(CFG, 0.05, 0.3, 0.25, 0.5)
+    b = alip_placement(CFG, 0.05, 0.3, 0.25, 0.5, CFG.com_height)
+    c = alip_placement(CFG, 0.05, 0.3, 0.25, 0.5, 1.0)
+    np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-6)
+    assert not np.allclose(np.array(a), np.array(c))

@@ -14,8 +14,13 @@ joint PD with feedforward gravity compensation, not a QP-based whole-body contro
   heading.
 * Foot placement: ALIP (Gong & Grizzle), angular momentum about the contact approximated by
   ``m z v`` so ``l = L/(m z)`` has units of velocity; the placement drives ``l`` at the end of
-  the next step to ``l_des``: sagittal ``l_des = v_des`` (the LIP's velocity at foot contact),
-  lateral ``+-0.5 W w sinh(wT) / (1 + cosh(wT))`` (periodic gait of step width ``W``).
+  the next step to ``l_des``: sagittal ``l_des = v_des`` (the commanded velocity, + an
+  integral term on the per-step velocity error), lateral
+  ``+-0.5 W w sinh(wT) / (1 + cosh(wT)) + v_lat`` (periodic gait of step width ``W``, plus
+  the commanded lateral offset); ``w = sqrt(g / z)`` with ``z`` the current estimated CoM
+  height above the stance foot (``omega_measured``).
+* CoM estimate: pelvis position + a fixed pelvis-frame offset (exact at the nominal pose given
+  to :func:`make_setup`; ``make_sim`` passes the standing pose), pelvis velocity.
 * Standing: both legs in stance, pelvis horizontal target chosen to put the CoM over the feet.
 
 Time-based stepping (``step_time``), instantaneous support exchange.
@@ -45,7 +50,6 @@ from zonojax.fullorder._kinematics import (
     rot_z,
 )
 
-START_PHASE = 0.5  # walking starts half-way through a left-stance step
 ARM_POSE = {"shoulder-roll": -0.15, "shoulder-pitch": 1.1, "shoulder-yaw": 0.0, "elbow": -0.1}
 
 
@@ -66,16 +70,10 @@ class ControllerConfig:
     kd_stance_ankle: float = 1.0
     gravity_comp: float = 1.0  # fraction of body weight fed forward through the stance leg(s)
     kd_torso: tuple = (60.0, 60.0, 20.0)  # Nm s/rad, torso roll/pitch/yaw rate damping
-    k_vel_int: float = 0.5  # per-step integral gain on the sagittal velocity error
+    k_vel_int: float = 0.3  # per-step integral gain on the sagittal velocity error
     ik_iterations: int = 3
     max_step: float = 0.45  # m, clamp of sagittal/lateral placement relative to the CoM
-    # --- experimental switches (screened in docs/fullorder.md) ---
-    init_swing: bool = False  # first (half) step: swing trajectory from rest, not mid-swing
-    v_int_prev_goal: bool = False  # integral error vs the goal set one step earlier
-    omega_measured: bool = False  # ALIP omega from the measured CoM height
-    whole_body_com: bool = False  # sim passes the whole-body CoM state to the controller
-    com_velocity_pelvis: bool = False  # ... but ALIP keeps the pelvis velocity for l
-    com_offset_standing: bool = False  # pelvis->CoM offset taken at the standing pose
+    omega_measured: bool = True  # ALIP w = sqrt(g / z) with z the estimated CoM height now
 
     def alip_lateral(self) -> float:
         """``l*`` of the periodic lateral gait: ``0.5 W w sinh(wT) / (1 + cosh(wT))`` (m/s)."""
@@ -102,8 +100,12 @@ class Setup(NamedTuple):
     nu: int
 
 
-def make_setup(m: mujoco.MjModel) -> Setup:
-    """Controller setup from a compiled (adapted) model."""
+def make_setup(m: mujoco.MjModel, qpos_nominal: np.ndarray | None = None) -> Setup:
+    """Controller setup from a compiled (adapted) model.
+
+    ``com_offset`` (the pelvis-frame CoM offset of the controller's CoM estimate) is taken at
+    ``qpos_nominal`` (:func:`make_sim` passes the standing pose), else at the model's ``qpos0``.
+    """
 
     def jq(name):
         return m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]
@@ -128,8 +130,10 @@ def make_setup(m: mujoco.MjModel) -> Setup:
         [(1.0 if n.startswith("left") else -1.0) * ARM_POSE[n.split("/")[1]] for n in arm_names]
     )
     d = mujoco.MjData(m)
+    if qpos_nominal is not None:
+        d.qpos[:] = qpos_nominal
     mujoco.mj_forward(m, d)
-    com_offset = d.subtree_com[1] - d.xpos[1]
+    com_offset = d.xmat[1].reshape(3, 3).T @ (d.subtree_com[1] - d.xpos[1])
     return Setup(
         legs=(left, right),
         q_idx=q_idx,
@@ -166,16 +170,18 @@ class CtrlState(NamedTuple):
     q_ik: jax.Array
     walking: jax.Array
     v_int: jax.Array
-    v_goal: jax.Array  # (2,) sagittal goal commanded during the previous / current step
 
 
 class Command(NamedTuple):
-    """What the planner asks for: sagittal CoM velocity at the next foot contact ``v`` (m/s)
-    and the heading ``yaw`` (rad) to reach by the end of the current step."""
+    """What the planner asks for: sagittal CoM velocity ``v`` (m/s) at the end of the *next*
+    step (the contact that the foot placed at the end of this step decides; ALIP's
+    ``l_des``), the heading ``yaw`` (rad) to reach by the end of the current step and a
+    lateral velocity offset ``v_lat`` (m/s, heading frame) added to the periodic lateral
+    ``l_des``."""
 
     v: jax.Array
     yaw: jax.Array
-    v_lat: jax.Array | float = 0.0  # lateral velocity offset (heading frame, m/s) at contact
+    v_lat: jax.Array | float = 0.0
 
 
 def measure(setup: Setup, qpos: jax.Array, qvel: jax.Array):
@@ -203,7 +209,7 @@ def init_ctrl_state(
     yaw = jnp.arctan2(R[1, 0], R[0, 0])
     return CtrlState(
         t=jnp.asarray(
-            START_PHASE * step_time, qpos.dtype
+            0.5 * step_time, qpos.dtype
         ),  # start mid-step: CoM between the feet ~ periodic orbit
         stance=jnp.zeros((), jnp.int32),
         k=jnp.zeros((), jnp.int32),
@@ -214,7 +220,6 @@ def init_ctrl_state(
         q_ik=q,
         walking=jnp.asarray(1 if walking else 0, jnp.int32),
         v_int=jnp.zeros((), qpos.dtype),
-        v_goal=jnp.zeros(2, qpos.dtype),
     )
 
 
@@ -256,18 +261,10 @@ def control(
     qvel,
     cmd: Command,
     dt: float,
-    com_state=None,
 ):
-    """One control tick: actuator controls ``(nu,)`` and the next controller state.
-
-    ``com_state``: optional whole-body CoM ``(position (3,), velocity (3,))``; without it the
-    controller uses its pelvis-based estimate (pelvis + nominal offset, pelvis velocity)."""
+    """One control tick: actuator controls ``(nu,)`` and the next controller state."""
     dtype = qpos.dtype
     p, R, com, vcom, q, dq, fp, fR = measure(setup, qpos, qvel)
-    if com_state is not None:
-        com_wb, vcom_wb = (jnp.asarray(x, dtype) for x in com_state)
-        com = com_wb
-        vcom = vcom if cfg.com_velocity_pelvis else vcom_wb
     omega = qvel[3:6]  # pelvis angular velocity, pelvis frame
     T = cfg.step_time
     walking = cs.walking > 0
@@ -300,10 +297,8 @@ def control(
     lat_sign = jnp.where(stance == 0, 1.0, -1.0)
     # integral action on the sagittal velocity at foot contact (ALIP's L ~ m z v ignores the
     # centroidal momentum of the swinging legs, which biases the velocity low)
-    v_ref = cs.v_goal[0] if cfg.v_int_prev_goal else cmd.v
-    v_int = cs.v_int + jnp.where(switch, v_ref - v_loc[0], 0.0)
+    v_int = cs.v_int + jnp.where(switch, cmd.v - v_loc[0], 0.0)
     v_int = jnp.clip(v_int, -1.0, 1.0)
-    v_goal = jnp.where(switch, jnp.stack([cs.v_goal[1], cmd.v]), cs.v_goal.at[1].set(cmd.v))
     l_des = jnp.stack([cmd.v + cfg.k_vel_int * v_int, lat_sign * cfg.alip_lateral() + cmd.v_lat])
     t_left = jnp.maximum(T - t, 0.0)
     height = jnp.clip(com[2] - stance_pos[2], 0.6, 1.1) if cfg.omega_measured else None
@@ -316,15 +311,11 @@ def control(
     com_T = stance_pos[:2] + Rh @ x_T
     target_xy = com_T + Rh @ p_next
     ground = stance_pos[2]
-    # swing phase; the first (half) step starts from rest with both feet down
-    s_sw = s
-    if cfg.init_swing:
-        s_sw = jnp.where(k == 0, jnp.clip((s - START_PHASE) / (1.0 - START_PHASE), 0.0, 1.0), s)
-    b = _smooth(s_sw / 0.85)
+    b = _smooth(s / 0.85)
     sw_xy = swing_start[:2] + (target_xy - swing_start[:2]) * b
     sw_z = (
         ground
-        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s_sw, 0.0, 1.0))
+        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
         + (swing_start[2] - ground) * (1 - b)
     )
     swing_target = jnp.concatenate([sw_xy, sw_z[None]])
@@ -405,7 +396,6 @@ def control(
         q_ik=jnp.stack(q_iks),
         walking=cs.walking,
         v_int=v_int,
-        v_goal=v_goal,
     )
     return ctrl, new_cs
 

@@ -53,8 +53,8 @@ class TrialConfig:
     k_pos: float = 1.0  # 1/s, along-track position error -> velocity command
     k_cross: float = 0.1  # rad/m, cross-track position error -> heading command
     v_corr_max: float = 0.2  # m/s, largest position-feedback velocity correction
-    v_lead: int = 0  # velocity command = plan velocity at contact k + 1 + v_lead
-    k_lat: float = 0.0  # 1/s, cross-track position error -> lateral velocity command
+    v_lead: int = 1  # velocity command = plan velocity at contact k + 1 + v_lead (see _tick)
+    k_lat: float = 0.5  # 1/s, cross-track position error -> lateral velocity command
     v_lat_max: float = 0.1  # m/s, largest lateral velocity correction
     fall_height: float = 0.6  # m, pelvis below this = fall
     fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
@@ -77,13 +77,8 @@ def make_sim(
     m = load_model(path, model_config)
     setup = make_setup(m)
     q_stand = standing_qpos(m, setup, cfg)
-    if cfg.com_offset_standing:
-        d = mujoco.MjData(m)
-        d.qpos[:] = q_stand
-        mujoco.mj_forward(m, d)
-        off = d.xmat[1].reshape(3, 3).T @ (d.subtree_com[1] - d.xpos[1])
-        setup = setup._replace(com_offset=np.asarray(off))
-    return Sim(m, setup, cfg, q_stand)
+    # the controller's CoM estimate (pelvis + fixed offset) is exact at the standing pose
+    return Sim(m, make_setup(m, q_stand), cfg, q_stand)
 
 
 class TickCarry(NamedTuple):
@@ -143,13 +138,14 @@ def _tick(
     err = ref - com_log[:2]  # tracking feedback on the whole-body CoM
     along = jnp.cos(th) * err[0] + jnp.sin(th) * err[1]
     cross = -jnp.sin(th) * err[0] + jnp.cos(th) * err[1]
+    # the foot placed at the end of this step decides the velocity at the contact after next:
+    # ALIP's l_des is the plan's velocity there (v_lead = 1), not at the coming contact
     v_ff = plan[jnp.clip(cs.k + 1 + tc.v_lead, 0, n), 2]
     v_cmd = v_ff + jnp.clip(tc.k_pos * along, -tc.v_corr_max, tc.v_corr_max)
     yaw_cmd = th + jnp.clip(tc.k_cross * cross, -0.1, 0.1)
     v_lat = jnp.clip(tc.k_lat * cross, -tc.v_lat_max, tc.v_lat_max)
-    com_state = (com_log, vcom_log) if cfg.whole_body_com and com_true is not None else None
     ctrl, cs_new = control(
-        setup, cfg, cs, qpos, qvel, Command(v=v_cmd, yaw=yaw_cmd, v_lat=v_lat), dt, com_state
+        setup, cfg, cs, qpos, qvel, Command(v=v_cmd, yaw=yaw_cmd, v_lat=v_lat), dt
     )
     # log the robot at contacts (cs.k increments at a contact)
     switched = cs_new.k > cs.k

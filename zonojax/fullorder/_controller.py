@@ -14,8 +14,13 @@ joint PD with feedforward gravity compensation, not a QP-based whole-body contro
   heading.
 * Foot placement: ALIP (Gong & Grizzle), angular momentum about the contact approximated by
   ``m z v`` so ``l = L/(m z)`` has units of velocity; the placement drives ``l`` at the end of
-  the next step to ``l_des``: sagittal ``l_des = v_des`` (the LIP's velocity at foot contact),
-  lateral ``+-0.5 W w sinh(wT) / (1 + cosh(wT))`` (periodic gait of step width ``W``).
+  the next step to ``l_des``: sagittal ``l_des = v_des`` (the commanded velocity, + an
+  integral term on the per-step velocity error), lateral
+  ``+-0.5 W w sinh(wT) / (1 + cosh(wT)) + v_lat`` (periodic gait of step width ``W``, plus
+  the commanded lateral offset); ``w = sqrt(g / z)`` with ``z`` the current estimated CoM
+  height above the stance foot (``omega_measured``).
+* CoM estimate: pelvis position + a fixed pelvis-frame offset (exact at the nominal pose given
+  to :func:`make_setup`; ``make_sim`` passes the standing pose), pelvis velocity.
 * Standing: both legs in stance, pelvis horizontal target chosen to put the CoM over the feet.
 
 Time-based stepping (``step_time``), instantaneous support exchange.
@@ -65,9 +70,10 @@ class ControllerConfig:
     kd_stance_ankle: float = 1.0
     gravity_comp: float = 1.0  # fraction of body weight fed forward through the stance leg(s)
     kd_torso: tuple = (60.0, 60.0, 20.0)  # Nm s/rad, torso roll/pitch/yaw rate damping
-    k_vel_int: float = 0.5  # per-step integral gain on the sagittal velocity error
+    k_vel_int: float = 0.3  # per-step integral gain on the sagittal velocity error
     ik_iterations: int = 3
     max_step: float = 0.45  # m, clamp of sagittal/lateral placement relative to the CoM
+    omega_measured: bool = True  # ALIP w = sqrt(g / z) with z the estimated CoM height now
 
     def alip_lateral(self) -> float:
         """``l*`` of the periodic lateral gait: ``0.5 W w sinh(wT) / (1 + cosh(wT))`` (m/s)."""
@@ -94,8 +100,12 @@ class Setup(NamedTuple):
     nu: int
 
 
-def make_setup(m: mujoco.MjModel) -> Setup:
-    """Controller setup from a compiled (adapted) model."""
+def make_setup(m: mujoco.MjModel, qpos_nominal: np.ndarray | None = None) -> Setup:
+    """Controller setup from a compiled (adapted) model.
+
+    ``com_offset`` (the pelvis-frame CoM offset of the controller's CoM estimate) is taken at
+    ``qpos_nominal`` (:func:`make_sim` passes the standing pose), else at the model's ``qpos0``.
+    """
 
     def jq(name):
         return m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]
@@ -120,8 +130,10 @@ def make_setup(m: mujoco.MjModel) -> Setup:
         [(1.0 if n.startswith("left") else -1.0) * ARM_POSE[n.split("/")[1]] for n in arm_names]
     )
     d = mujoco.MjData(m)
+    if qpos_nominal is not None:
+        d.qpos[:] = qpos_nominal
     mujoco.mj_forward(m, d)
-    com_offset = d.subtree_com[1] - d.xpos[1]
+    com_offset = d.xmat[1].reshape(3, 3).T @ (d.subtree_com[1] - d.xpos[1])
     return Setup(
         legs=(left, right),
         q_idx=q_idx,
@@ -161,11 +173,15 @@ class CtrlState(NamedTuple):
 
 
 class Command(NamedTuple):
-    """What the planner asks for: sagittal CoM velocity at the next foot contact ``v`` (m/s)
-    and the heading ``yaw`` (rad) to reach by the end of the current step."""
+    """What the planner asks for: sagittal CoM velocity ``v`` (m/s) at the end of the *next*
+    step (the contact that the foot placed at the end of this step decides; ALIP's
+    ``l_des``), the heading ``yaw`` (rad) to reach by the end of the current step and a
+    lateral velocity offset ``v_lat`` (m/s, heading frame) added to the periodic lateral
+    ``l_des``."""
 
     v: jax.Array
     yaw: jax.Array
+    v_lat: jax.Array | float = 0.0
 
 
 def measure(setup: Setup, qpos: jax.Array, qvel: jax.Array):
@@ -208,20 +224,26 @@ def init_ctrl_state(
 
 
 def alip_placement(
-    cfg: ControllerConfig, x: jax.Array, l: jax.Array, t_left: jax.Array, l_des: jax.Array
+    cfg: ControllerConfig,
+    x: jax.Array,
+    l: jax.Array,
+    t_left: jax.Array,
+    l_des: jax.Array,
+    height=None,
 ):
     """ALIP foot placement, one axis.
 
     ``x``: CoM minus stance foot (m), ``l = L/(m H)`` (m/s) now; ``t_left`` time to the end of
     the step (s); ``l_des`` wanted at the end of the *next* step.  Returns
     ``(p, x_T, l_T)``: next foot position relative to the CoM at touchdown, and the predicted
-    CoM state at touchdown.  Closed form of ``x' = l, l' = w^2 x``.
+    CoM state at touchdown.  Closed form of ``x' = l, l' = w^2 x``, ``w = sqrt(g / height)``
+    (``height`` defaults to ``cfg.com_height``).
     """
-    w = math.sqrt(9.81 / cfg.com_height)
+    w = jnp.sqrt(9.81 / (cfg.com_height if height is None else height))
     c, s = jnp.cosh(w * t_left), jnp.sinh(w * t_left)
     x_T = c * x + s / w * l
     l_T = w * s * x + c * l
-    cT, sT = math.cosh(w * cfg.step_time), math.sinh(w * cfg.step_time)
+    cT, sT = jnp.cosh(w * cfg.step_time), jnp.sinh(w * cfg.step_time)
     x0_next = (l_des - cT * l_T) / (w * sT)
     return -x0_next, x_T, l_T
 
@@ -232,7 +254,13 @@ def _smooth(s):
 
 
 def control(
-    setup: Setup, cfg: ControllerConfig, cs: CtrlState, qpos, qvel, cmd: Command, dt: float
+    setup: Setup,
+    cfg: ControllerConfig,
+    cs: CtrlState,
+    qpos,
+    qvel,
+    cmd: Command,
+    dt: float,
 ):
     """One control tick: actuator controls ``(nu,)`` and the next controller state."""
     dtype = qpos.dtype
@@ -271,9 +299,10 @@ def control(
     # centroidal momentum of the swinging legs, which biases the velocity low)
     v_int = cs.v_int + jnp.where(switch, cmd.v - v_loc[0], 0.0)
     v_int = jnp.clip(v_int, -1.0, 1.0)
-    l_des = jnp.stack([cmd.v + cfg.k_vel_int * v_int, lat_sign * cfg.alip_lateral()])
+    l_des = jnp.stack([cmd.v + cfg.k_vel_int * v_int, lat_sign * cfg.alip_lateral() + cmd.v_lat])
     t_left = jnp.maximum(T - t, 0.0)
-    p_next, x_T, _ = alip_placement(cfg, x_rel, v_loc, t_left, l_des)
+    height = jnp.clip(com[2] - stance_pos[2], 0.6, 1.1) if cfg.omega_measured else None
+    p_next, x_T, _ = alip_placement(cfg, x_rel, v_loc, t_left, l_des, height)
     p_next = jnp.clip(p_next, -cfg.max_step, cfg.max_step)
     # lateral placement must be on the swing side
     p_next = p_next.at[1].set(

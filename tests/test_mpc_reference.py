@@ -1,6 +1,5 @@
 """Agreement with the CasADi/IPOPT reference on fixed scenarios (needs the [reference] extra)."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,6 +8,8 @@ from zonojax import mpc
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
 from zonojax.mpc._reference import ReferenceSolver
+
+from mpc_checks import cheapest_feasible_nearby
 
 P = 8
 CFG = mpc.MPCConfig()
@@ -43,24 +44,6 @@ def _zero_multipliers(prob):
     return mpc.Multipliers(z((n, 2)), z((n, CFG.n_rows_ego)), z((prob.max_pedestrians, n)))
 
 
-def _cheapest_feasible_nearby(prob, u, radius=0.02, samples=4000):
-    """Lowest cost among random feasible plans within ``radius`` (per input) of ``u``."""
-    lo, hi = jnp.asarray(CFG.lip.u_lower), jnp.asarray(CFG.lip.u_upper)
-    d = jax.random.uniform(jax.random.PRNGKey(0), (samples,) + u.shape, minval=-radius,
-                           maxval=radius)
-    cand = jnp.clip(u[None] + d, lo, hi)
-
-    def cost_and_violation(c):
-        m = mpc.plan_margins(prob, CFG, c)
-        parts = [jnp.max(m.velocity), jnp.max(m.containment), jnp.max(m.input)]
-        if m.collision.size:
-            parts.append(jnp.max(m.collision))
-        return mpc.plan_cost(prob, CFG, c), jnp.max(jnp.stack(parts))
-
-    costs, viol = jax.jit(jax.vmap(cost_and_violation))(cand)
-    return float(jnp.min(jnp.where(viol <= 0.0, costs, jnp.inf)))
-
-
 @pytest.mark.slow
 def test_agrees_with_ipopt_on_fixed_scenarios():
     """Local optimality checked independently: no feasible plan sampled around ours is
@@ -84,7 +67,7 @@ def test_agrees_with_ipopt_on_fixed_scenarios():
             assert v_ours <= 1e-4 and _violation(prob, two.u) <= 1e-4
             assert float(two.stats.cost) <= cost * (1 + 1e-5)  # the best of both starts
             # ours is a local minimum (brute force): no feasible plan nearby is cheaper
-            assert _cheapest_feasible_nearby(prob, ours.u) >= cost * (1 - 1e-4), n
+            assert cheapest_feasible_nearby(prob, CFG, ours.u) >= cost * (1 - 1e-4), n
             # IPOPT's minimum is one of ours: started there, we keep its cost
             ws = mpc.WarmStart(jnp.asarray(r["u"], jnp.float32), _zero_multipliers(prob))
             at_ref = mpc.solve(prob, CFG, ws)

@@ -260,3 +260,24 @@ def test_unavoidable_collision_returns_least_violating_first_step(nets):
 def test_config_rejects_bad_values(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         mpc.MPCConfig(**bad)
+
+
+def test_far_goal_not_accepted_at_the_cold_start():
+    """A 9 m goal, no pedestrians: the cost gradient w.r.t. u_f0 is ~1000 and clipped by the
+    input box. The stationarity test once divided the clipped step by the gradient's size and
+    accepted the cold start after one iteration (+17 % cost); now the plan is a local minimum
+    (brute force: no feasible plan within 0.02 of it is cheaper by 0.1 %) well below the cold
+    start."""
+    from mpc_checks import cheapest_feasible_nearby
+
+    pp, ep = mpc.demo_params()
+    prob = mpc.make_problem([0.49, 1.56, 0.05, 1.34], [10.0, 10.0], np.zeros((0, 8, 2)), pp, ep,
+                            max_pedestrians=P)
+    sol = mpc.solve(prob, CFG)
+    cold = S._cold_start(S._context(prob, CFG), CFG)
+    cold_cost = float(mpc.plan_cost(prob, CFG, cold))
+    cost = float(sol.stats.cost)
+    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE) and int(sol.stats.iterations) > 1
+    assert cost < 0.95 * cold_cost
+    # within 0.1 %: the stop is at tol_opt on a gradient of ~1000 (float32), not exact
+    assert cheapest_feasible_nearby(prob, CFG, sol.u) >= cost * (1 - 1e-3)

@@ -1,7 +1,9 @@
 """qpos recording in run_trials (C backend) and the offscreen GIF clip (needs
-$ZONOJAX_DIGIT_MODEL; the render tests skip, with the reason, when no OpenGL backend works)."""
+$ZONOJAX_DIGIT_MODEL; the render tests skip, with the reason, when no OpenGL backend works,
+except under ZONOJAX_REQUIRE_GL=1, as in CI, where they fail)."""
 
 import json
+import os
 
 import jax
 import mujoco
@@ -46,9 +48,13 @@ def rec(sim):
 
 
 def _gl_or_skip():
+    """The GL context, or a skip where no offscreen backend exists. CI renders (EGL through
+    Mesa) and sets ZONOJAX_REQUIRE_GL=1, so there a missing backend fails instead."""
     try:
         return ensure_gl(96, 72)
     except RuntimeError as err:
+        if os.environ.get("ZONOJAX_REQUIRE_GL") == "1":
+            pytest.fail(f"ZONOJAX_REQUIRE_GL=1 but no OpenGL backend works: {err}")
         pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
 
 

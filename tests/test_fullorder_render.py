@@ -1,9 +1,7 @@
 """qpos recording in run_trials (C backend) and the offscreen GIF clip (needs
-$ZONOJAX_DIGIT_MODEL; the render tests skip, with the reason, when no OpenGL backend works,
-except under ZONOJAX_REQUIRE_GL=1, as in CI, where they fail)."""
+$ZONOJAX_DIGIT_MODEL and an offscreen OpenGL backend: EGL or OSMesa; they fail without one)."""
 
 import json
-import os
 
 import jax
 import mujoco
@@ -47,15 +45,13 @@ def rec(sim):
     return res
 
 
-def _gl_or_skip():
-    """The GL context, or a skip where no offscreen backend exists. CI renders (EGL through
-    Mesa) and sets ZONOJAX_REQUIRE_GL=1, so there a missing backend fails instead."""
+def _gl_context():
+    """The GL context. Rendering is a feature under test, so a machine without an offscreen
+    backend (EGL or OSMesa, e.g. Mesa) fails here with the backend's error, not a skip."""
     try:
         return ensure_gl(96, 72)
     except RuntimeError as err:
-        if os.environ.get("ZONOJAX_REQUIRE_GL") == "1":
-            pytest.fail(f"ZONOJAX_REQUIRE_GL=1 but no OpenGL backend works: {err}")
-        pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+        pytest.fail(f"no OpenGL backend for offscreen rendering: {err}")
 
 
 @pytest.mark.slow  # the recorded trial (module fixture) takes 20-40 s
@@ -119,7 +115,7 @@ def test_gl_backend_errors_name_mujoco_gl(monkeypatch, capsys):
 
 @pytest.mark.slow  # the recorded trial (module fixture) takes 20-40 s
 def test_render_clip_writes_a_moving_gif(sim, rec, tmp_path):
-    _gl_or_skip()
+    _gl_context()
     from PIL import Image
 
     q = rec.qpos_frames[0][::6]  # 6 frames, 0.18 s apart
@@ -149,7 +145,7 @@ def test_render_clip_writes_a_moving_gif(sim, rec, tmp_path):
 @pytest.mark.slow  # the recorded trial (module fixture) takes 20-40 s
 def test_tracking_camera_follows_the_pelvis(sim, rec):
     """Moving the whole robot 2 m along x changes nothing in the image but the floor."""
-    _gl_or_skip()
+    _gl_context()
     q = rec.qpos_frames[0][:1].copy()
     q2 = q.copy()
     q2[:, 0] += 2.0  # a whole checker period (texrepeat 1 m tiles), so even the floor matches
@@ -169,7 +165,7 @@ def test_tracking_camera_follows_the_pelvis(sim, rec):
 
 @pytest.mark.slow
 def test_cli_clip(tmp_path, capsys):
-    _gl_or_skip()
+    _gl_context()
     from PIL import Image
 
     from zonojax.cli import main

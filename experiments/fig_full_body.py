@@ -50,7 +50,8 @@ def main(argv=None):
     from zonojax.fullorder._sim import TrialResult
 
     z = np.load(args.src)
-    res = TrialResult(z["plans"], z["actual"], z["fell"], z["fall_time"], z["trace"], {})
+    res = TrialResult(z["plans"], z["actual"], z["fell"], z["fall_time"], z["trace"], {},
+                      plan_t=z["plan_t"] if "plan_t" in z.files else None)
     args.out.mkdir(parents=True, exist_ok=True)
     print(plot_tracking(res, args.out / "fig_full_body.png", args.trial))
     return 0

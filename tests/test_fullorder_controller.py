@@ -86,6 +86,19 @@ def test_batched_walk_stays_upright_and_tracks(sim):
     assert np.all(res.actual[:, -1, 0] - res.actual[:, 0, 0] > 0.15)
     m = tracking_metrics(res)
     assert m["fall_rate"] == 0.0 and m["position_rmse_m"] < 0.3 and m["heading_rmse_deg"] < 10
+    # lead-in (default): plan state j is due at contact j + 1, t = 0.4 j + 0.2 s, and
+    # actual[:, j] is the robot then (checked against the independently logged trace)
+    assert res.plans.shape == res.actual.shape == (2, 6, 4)
+    np.testing.assert_allclose(res.plan_t, 0.2 + 0.4 * np.arange(6), atol=1e-9)
+    for b in range(2):
+        for c in (1, 2):  # CoM x, y
+            at = np.interp(res.plan_t, res.trace[b, :, 0], res.trace[b, :, c])
+            np.testing.assert_allclose(res.actual[b, :, c - 1], at, atol=0.005)
+    # the plans handed back are the input ones (no lead-in state), placed on the start CoM
+    np.testing.assert_allclose(res.plans[:, 0, :2], res.trace[:, 0, 1:3], atol=1e-4)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(res.plans[..., :2], axis=1), axis=-1),
+                               np.linalg.norm(np.diff(np.asarray(plans)[..., :2], axis=1),
+                                              axis=-1), atol=1e-4)
 
 
 def test_com_state_matches_mujoco_subtree():

@@ -72,3 +72,10 @@ def test_pedestrians_move_with_the_plan():
     np.testing.assert_allclose(mid[0, 0], (moved[1] + moved[2]) / 2, atol=1e-5)
     with pytest.raises(ValueError, match="ped_positions"):
         pedestrians_on_trial(robot, peds[:3], valid, start, tj)
+    # run_trials' lead-in timing: state j due at 0.4 j + 0.2 s, held before that
+    lead = 0.2 + 0.4 * np.arange(6)
+    out = pedestrians_on_trial(robot, peds, valid, start, np.r_[0.0, lead], plan_t=lead)
+    np.testing.assert_allclose(out[0, 0], moved[0], atol=1e-5)
+    np.testing.assert_allclose(out[1:, 0], moved, atol=1e-5)
+    with pytest.raises(ValueError, match="plan_t"):
+        pedestrians_on_trial(robot, peds, valid, start, tj, plan_t=lead[:5])

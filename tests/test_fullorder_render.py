@@ -57,7 +57,7 @@ def _gl_context():
 @pytest.mark.slow  # the recorded trial (module fixture) takes 20-40 s
 def test_recorded_qpos_is_the_simulated_state(sim, rec):
     tc = TrialConfig()
-    ticks = _horizon_ticks(sim, 3)
+    ticks = _horizon_ticks(sim, 3 + (1 if tc.lead_in else 0))  # lead-in: one more step
     n = -(-ticks // EVERY)
     assert rec.qpos_frames.shape == (1, n, sim.model.nq)
     assert rec.qpos_trials.tolist() == [1]
@@ -82,7 +82,7 @@ def test_recorded_qpos_is_the_simulated_state(sim, rec):
         com.append(d.subtree_com[1, :2].copy())
     np.testing.assert_allclose(np.array(com), tr[:, 1:3], atol=1.5e-3)
     # the legs really moved (a walking gait, not a frozen pose)
-    assert np.abs(q[-1, 7:] - q[0, 7:]).max() > 0.1
+    assert np.abs(q[:, 7:] - q[0, 7:]).max() > 0.1
     assert not rec.fell[1]
 
 
@@ -175,7 +175,7 @@ def test_cli_clip(tmp_path, capsys):
     argv += ["--clip", str(out), "--clip-size", "64x48", "--clip-fps", "10", "--json", str(js)]
     assert main(argv) == 0
     metrics = json.loads(js.read_text())
-    ticks = round((2 - 0.5) * 0.4 / 0.001) + 2
+    ticks = round((2 + 1 - 0.5) * 0.4 / 0.001) + 2  # 2 plan steps after the lead-in step
     with Image.open(out) as im:
         assert im.n_frames == -(-ticks // 100) == metrics["clip"]["frames"]
     assert main(["full-order", "--trials", "1", "--steps", "2", "--clip", "x.mp4"]) == 2

@@ -50,6 +50,11 @@ def register(subparsers) -> None:
                    help="ESN-MPC sagittal velocity cap for --plan-source esn-mpc, m/s")
     p.add_argument("--no-push", action="store_true", help="disable the random pushes")
     p.add_argument(
+        "--no-lead-in", action="store_true",
+        help="time the plan from t = 0 (plan state 1 due at the robot's first contact, 0.2 s "
+             "after standing) instead of from the first contact (the default)",
+    )
+    p.add_argument(
         "--digit-model", type=Path, default=None, help="digit-v3.xml (else $ZONOJAX_DIGIT_MODEL)"
     )
     p.add_argument("--json", type=Path, default=None, help="write metrics here")
@@ -146,7 +151,8 @@ def run(args) -> int:
             v=args.speed,
             max_turn=math.radians(args.max_turn_deg),
         )
-    tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force)
+    tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force,
+                     lead_in=not args.no_lead_in)
     if args.clip is not None:
         record_every = max(1, round(1.0 / (args.clip_fps * sim.model.opt.timestep)))
     print(
@@ -169,6 +175,7 @@ def run(args) -> int:
         backend=backend,
         device=str(jax.devices()[0]),
         seed=args.seed,
+        lead_in=tc.lead_in,
         compile_s=res.timing["compile_s"],
         sim_s=res.timing["run_s"],
         env_steps_per_s=res.timing["env_steps"] / max(res.timing["run_s"], 1e-9),
@@ -194,6 +201,7 @@ def run(args) -> int:
                 np.asarray(tj.ped_valid[k]),
                 res.plans[k, 0],
                 res.qpos_t,
+                plan_t=res.plan_t,
             )
         n_frames = res.qpos_frames.shape[1]
         print(f"rendering trial {k}: {n_frames} frames {clip_w}x{clip_h}", flush=True)
@@ -224,6 +232,7 @@ def run(args) -> int:
             fell=res.fell,
             fall_time=res.fall_time,
             trace=res.trace,
+            plan_t=res.plan_t,
             **({} if res.qpos_frames is None else {"qpos_frames": res.qpos_frames,
                                                     "qpos_trials": res.qpos_trials,
                                                     "qpos_t": res.qpos_t}),

@@ -62,6 +62,8 @@ class ControllerConfig:
     pelvis_height: float = 0.95  # m, pelvis origin above the ground
     com_height: float = 0.90  # m, CoM height used by ALIP (measured ~0.9 on the model)
     swing_height: float = 0.08  # m
+    swing_xy_end: float = 0.85  # phase by which the swing foot is over its target
+    swing_z_end: float = 0.75  # phase at which the swing height profile is back on the ground
     stand_width: float = 0.30  # m, feet distance while standing
     stand_com_ahead: float = 0.0  # m, initial CoM ahead of the feet centres
     kp: tuple = (800.0, 400.0, 800.0, 800.0, 1000.0, 600.0)  # Nm/rad, serial coords
@@ -311,11 +313,11 @@ def control(
     com_T = stance_pos[:2] + Rh @ x_T
     target_xy = com_T + Rh @ p_next
     ground = stance_pos[2]
-    b = _smooth(s / 0.85)
+    b = _smooth(s / cfg.swing_xy_end)
     sw_xy = swing_start[:2] + (target_xy - swing_start[:2]) * b
     sw_z = (
         ground
-        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s, 0.0, 1.0))
+        + cfg.swing_height * jnp.sin(jnp.pi * jnp.clip(s / cfg.swing_z_end, 0.0, 1.0))
         + (swing_start[2] - ground) * (1 - b)
     )
     swing_target = jnp.concatenate([sw_xy, sw_z[None]])

@@ -22,7 +22,9 @@ def plot_tracking(res, path: str | Path, trial: int | None = None):
     p, a = plans[trial], actual[trial]
     tr = np.asarray(res.trace)[trial]
     T = 0.4
-    tc = np.concatenate([[0.0], T / 2 + T * np.arange(p.shape[0] - 1)])  # contact times
+    tc = getattr(res, "plan_t", None)  # when each plan state is due
+    if tc is None:
+        tc = np.concatenate([[0.0], T / 2 + T * np.arange(p.shape[0] - 1)])
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
     ax[0].plot(p[:, 0], p[:, 1], "o--", ms=3, label="desired (ROM plan)")
     ax[0].plot(tr[:, 1], tr[:, 2], "-", lw=1.2, label="actual CoM")

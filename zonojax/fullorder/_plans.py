@@ -52,7 +52,8 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     return to_start_frame(np.asarray(res.trajectory.robot)), res
 
 
-def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_time: float = 0.4):
+def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_time: float = 0.4,
+                         plan_t=None):
     """One navigation trial's pedestrians in a full-order trial's world frame, at ``times``.
 
     ``robot (T + 1, 4)``, ``ped_positions (T + 1, P, 2)``, ``ped_valid (T + 1, P)``: the
@@ -61,9 +62,11 @@ def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_tim
     (``TrialResult.plans[k, 0]``: the robot's initial CoM and heading); ``times (F,)`` s, e.g.
     ``TrialResult.qpos_t``.  The crowd gets the same rigid motion as the plan (navigation
     frame -> start frame -> robot), and navigation instant ``j`` is put at full-order time
-    ``t_j`` (0, then foot contact ``j`` at ``step_time (j - 1/2)``: where plan state ``j`` is
-    compared with the robot); positions are linear in between.  Returns ``(F, P, 2)``, NaN
-    where a slot holds no pedestrian.
+    ``t_j``, where plan state ``j`` is compared with the robot: ``plan_t`` (``(T + 1,)`` s,
+    ``TrialResult.plan_t``) if given, else 0 and then foot contact ``j`` at
+    ``step_time (j - 1/2)`` (``run_trials`` without ``lead_in``); positions are linear in
+    between and held before ``t_0``.  Returns ``(F, P, 2)``, NaN where a slot holds no
+    pedestrian.
     """
     r = np.asarray(robot, np.float64)
     g = np.asarray(ped_positions, np.float64)
@@ -81,7 +84,12 @@ def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_tim
     w = np.stack([cs * lx - ss * ly + start[0], ss * lx + cs * ly + start[1]], -1)
     w = np.where(ok[..., None], w, np.nan)
     n = r.shape[0]
-    tj = np.concatenate([[0.0], step_time * (np.arange(1, n) - 0.5)])
+    if plan_t is None:
+        tj = np.concatenate([[0.0], step_time * (np.arange(1, n) - 0.5)])
+    else:
+        tj = np.asarray(plan_t, np.float64)
+        if tj.shape != (n,):
+            raise ValueError(f"plan_t must be ({n},) like robot's first axis, got {tj.shape}")
     t = np.clip(np.asarray(times, np.float64), tj[0], tj[-1])
     i = np.clip(np.searchsorted(tj, t, side="right") - 1, 0, n - 2)
     a = ((t - tj[i]) / (tj[i + 1] - tj[i]))[:, None, None]

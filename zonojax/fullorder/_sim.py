@@ -57,6 +57,7 @@ class TrialConfig:
     v_lead: int = 1  # velocity command = plan velocity at contact k + 1 + v_lead (see _tick)
     k_lat: float = 0.5  # 1/s, cross-track position error -> lateral velocity command
     v_lat_max: float = 0.1  # m/s, largest lateral velocity correction
+    lead_in: bool = True  # plan state 0 = the robot's first contact (see run_trials)
     fall_height: float = 0.6  # m, pelvis below this = fall
     fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
     log_every: int = 10  # ticks between trace samples
@@ -265,7 +266,11 @@ class TrialResult(NamedTuple):
     Only with ``run_trials(..., record_every=E)``: ``qpos_frames (R, F, nq)`` the full ``qpos``
     of the recorded trials ``qpos_trials (R,)`` at ticks ``0, E, 2E, ...`` (frame ``f`` is the
     state at ``qpos_t[f] = f E dt`` seconds, before that tick's physics step; the same state
-    the trace sees at that tick), else ``None``."""
+    the trace sees at that tick), else ``None``.
+
+    ``plan_t (N+1,)``: the time (s) at which plan state ``j`` is compared with the robot
+    (its contact ``j``, or ``j + 1`` with ``TrialConfig.lead_in``; ``actual[:, j]`` is the
+    robot then)."""
 
     plans: np.ndarray
     actual: np.ndarray
@@ -276,6 +281,7 @@ class TrialResult(NamedTuple):
     qpos_frames: np.ndarray | None = None
     qpos_trials: np.ndarray | None = None
     qpos_t: np.ndarray | None = None
+    plan_t: np.ndarray | None = None
 
 
 def _horizon_ticks(sim, steps):
@@ -301,10 +307,21 @@ def run_trials(
     ``record_every`` physics ticks (33 ticks at 1 kHz is about 30 frames per second) in
     ``TrialResult.qpos_frames`` (for :func:`zonojax.fullorder.render_clip`); ``None`` (default)
     records nothing (the recording code is not traced or run).  Memory: ``len(record_trials) x
-    ticks / record_every x nq`` floats (10 s, every tick, one trial: 10 000 x 61)."""
+    ticks / record_every x nq`` floats (10 s, every tick, one trial: 10 000 x 61).
+
+    Timing: the robot starts standing, half-way through a left-stance step, so its first
+    foot contact is at ``t = T/2`` (``T`` = 0.4 s) and contact ``j`` at ``T (j - 1/2)``.  A
+    plan starts at a contact; with ``tc.lead_in`` (default) that is the robot's first one: the
+    half step before it steps in place (the plan's state 0 held, velocity 0 commanded) and
+    plan state ``j`` is compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan
+    step gets the full 0.4 s.  Without it plan state 1 is due at ``T/2``, half a step after
+    the robot stood still (the earlier convention).  ``TrialResult.plan_t`` holds the times
+    either way."""
     plans = jnp.asarray(plans, jnp.float32)
     if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
         raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")
+    if tc.lead_in:
+        plans = jnp.concatenate([plans[:, :1].at[..., 2].set(0.0), plans], 1)
     if backend not in ("c", "mjx"):
         raise ValueError(f"backend must be 'c' or 'mjx', got {backend!r}")
     key = jax.random.PRNGKey(0) if key is None else key
@@ -353,7 +370,13 @@ def run_trials(
 
     tick_b = jax.vmap(tick_one)
     run = _run_c if backend == "c" else _run_mjx
-    return run(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress, rec)
+    res = run(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress, rec)
+    T = sim.cfg.step_time
+    t_contact = np.concatenate([[0.0], T * (np.arange(1, n1) - 0.5)])
+    if tc.lead_in:
+        return res._replace(plans=res.plans[:, 1:], actual=res.actual[:, 1:],
+                            plan_t=t_contact[1:])
+    return res._replace(plan_t=t_contact)
 
 
 def _finish(plans, carry, traces, timing, rec=None, frames=None, dt=None):

@@ -21,10 +21,11 @@ def plot_tracking(res, path: str | Path, trial: int | None = None):
         trial = int(ok[0]) if ok.size else 0
     p, a = plans[trial], actual[trial]
     tr = np.asarray(res.trace)[trial]
-    T = 0.4
     tc = getattr(res, "plan_t", None)  # when each plan state is due
-    if tc is None:
-        tc = np.concatenate([[0.0], T / 2 + T * np.arange(p.shape[0] - 1)])
+    if tc is None:  # results saved before plan_t existed: no lead-in
+        from zonojax.fullorder._plans import contact_times
+
+        tc = contact_times(p.shape[0])
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
     ax[0].plot(p[:, 0], p[:, 1], "o--", ms=3, label="desired (ROM plan)")
     ax[0].plot(tr[:, 1], tr[:, 2], "-", lw=1.2, label="actual CoM")

@@ -5,6 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def contact_times(n: int, step_time: float = 0.4) -> np.ndarray:
+    """``(n,)`` times (s) of the robot's state 0 (start, standing) and its foot contacts
+    ``1 .. n - 1``: it starts half-way through a step, so contact ``j`` is at
+    ``step_time (j - 1/2)``."""
+    return np.concatenate([[0.0], step_time * (np.arange(1, n) - 0.5)])
+
+
 def to_start_frame(states) -> np.ndarray:
     """``(B, T + 1, 4)`` global LIP states ``(x, y, v, theta)`` -> the same trajectories in
     each one's start frame (first state at the origin, heading 0), which is what
@@ -85,7 +92,7 @@ def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_tim
     w = np.where(ok[..., None], w, np.nan)
     n = r.shape[0]
     if plan_t is None:
-        tj = np.concatenate([[0.0], step_time * (np.arange(1, n) - 0.5)])
+        tj = contact_times(n, step_time)
     else:
         tj = np.asarray(plan_t, np.float64)
         if tj.shape != (n,):

@@ -34,6 +34,7 @@ from zonojax.fullorder._controller import (
     standing_qpos,
 )
 from zonojax.fullorder._model import ModelConfig, load_model
+from zonojax.fullorder._plans import contact_times
 from zonojax.lip import LIPParams, rollout
 
 _MODEL_CONFIG = ModelConfig()
@@ -312,8 +313,9 @@ def run_trials(
     Timing: the robot starts standing, half-way through a left-stance step, so its first
     foot contact is at ``t = T/2`` (``T`` = 0.4 s) and contact ``j`` at ``T (j - 1/2)``.  A
     plan starts at a contact; with ``tc.lead_in`` (default) that is the robot's first one: the
-    half step before it steps in place (the plan's state 0 held, velocity 0 commanded) and
-    plan state ``j`` is compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan
+    half step before it steps in place (position reference held at the plan's state 0; the
+    foot placed at that contact already aims at state 1's velocity) and plan state ``j`` is
+    compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan
     step gets the full 0.4 s.  Without it plan state 1 is due at ``T/2``, half a step after
     the robot stood still (the earlier convention).  ``TrialResult.plan_t`` holds the times
     either way."""
@@ -321,7 +323,7 @@ def run_trials(
     if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
         raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")
     if tc.lead_in:
-        plans = jnp.concatenate([plans[:, :1].at[..., 2].set(0.0), plans], 1)
+        plans = jnp.concatenate([plans[:, :1], plans], 1)  # the start, held for the half step
     if backend not in ("c", "mjx"):
         raise ValueError(f"backend must be 'c' or 'mjx', got {backend!r}")
     key = jax.random.PRNGKey(0) if key is None else key
@@ -371,8 +373,7 @@ def run_trials(
     tick_b = jax.vmap(tick_one)
     run = _run_c if backend == "c" else _run_mjx
     res = run(sim, tc, carry0, q0, v0, plans, push, tick_b, ticks, progress, rec)
-    T = sim.cfg.step_time
-    t_contact = np.concatenate([[0.0], T * (np.arange(1, n1) - 0.5)])
+    t_contact = contact_times(n1, sim.cfg.step_time)
     if tc.lead_in:
         return res._replace(plans=res.plans[:, 1:], actual=res.actual[:, 1:],
                             plan_t=t_contact[1:])

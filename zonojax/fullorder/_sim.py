@@ -315,10 +315,9 @@ def run_trials(
     plan starts at a contact; with ``tc.lead_in`` (default) that is the robot's first one: the
     half step before it steps in place (position reference held at the plan's state 0; the
     foot placed at that contact already aims at state 1's velocity) and plan state ``j`` is
-    compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan
-    step gets the full 0.4 s.  Without it plan state 1 is due at ``T/2``, half a step after
-    the robot stood still (the earlier convention).  ``TrialResult.plan_t`` holds the times
-    either way."""
+    compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan step gets the full
+    0.4 s.  Without it plan state 1 is due at ``T/2``, half a step after the robot stood
+    still (the earlier convention).  ``TrialResult.plan_t`` holds the times either way."""
     plans = jnp.asarray(plans, jnp.float32)
     if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
         raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")

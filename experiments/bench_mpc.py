@@ -3,6 +3,7 @@
     python experiments/bench_mpc.py                       # CPU: latency + agreement + vmap 64
     python experiments/bench_mpc.py --agreement 200       # + 200-scenario IPOPT cross-check
     python experiments/bench_mpc.py --gpu --sizes 1024 4096 16384   # batched throughput only
+    python experiments/bench_mpc.py --gpu --sizes 16384 --lanes 2048 4096   # + work queue
     python experiments/bench_mpc.py --nan-check 10000     # randomized edge cases, no NaN
     python experiments/bench_mpc.py --cold-starts 2       # the two-start configuration
 
@@ -203,27 +204,44 @@ def agreement(args, pp, ep, cfg, out):
 
 
 def throughput(args, pp, ep, cfg, out, sizes):
+    """solves/s of ``solve_batch`` on ``b`` random problems (0-30 pedestrians), plain vmap
+    and, for each ``--lanes`` value below ``b``, the work queue, on the same problems."""
     rng = np.random.default_rng(args.seed + 2)
     base = [scenario(rng, pp, ep, int(rng.integers(0, 31))) for _ in range(256)]
     rows = []
     for b in sizes:
         probs = mpc.stack_problems([base[i % len(base)] for i in range(b)])
-        t0 = time.perf_counter()
-        sols = jax.block_until_ready(mpc.solve_batch(probs, cfg))
-        comp = time.perf_counter() - t0
-        ts = []
-        for _ in range(args.repeats):
+        ref = None
+        for lanes in [None] + sorted({x for x in args.lanes if x < b}):
+            def run(probs=probs, lanes=lanes):
+                return jax.block_until_ready(mpc.solve_batch(probs, cfg, lanes=lanes))
+
             t0 = time.perf_counter()
-            sols = jax.block_until_ready(mpc.solve_batch(probs, cfg))
-            ts.append(time.perf_counter() - t0)
-        t = float(np.median(ts))
-        st = np.asarray(sols.status)
-        rows.append({"batch": b, "first_call_s": comp, "median_s": t, "solves_per_s": b / t,
-                     "solved_or_feasible": int(np.sum(st <= 1)),
-                     "nan": int(np.sum(~np.isfinite(np.asarray(sols.u))))})
-        print(f"batch {b:6d}: {t * 1e3:9.2f} ms -> {b / t:10.0f} solves/s "
-              f"(first call {comp:.1f} s, solved/feasible {rows[-1]['solved_or_feasible']}/{b})",
-              flush=True)
+            sols = run()
+            comp = time.perf_counter() - t0
+            ts = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                sols = run()
+                ts.append(time.perf_counter() - t0)
+            t = float(np.median(ts))
+            st = np.asarray(sols.status)
+            it = np.asarray(sols.stats.iterations)
+            row = {"batch": b, "lanes": lanes, "first_call_s": comp, "median_s": t,
+                   "solves_per_s": b / t, "solved_or_feasible": int(np.sum(st <= 1)),
+                   "mean_iterations": float(it.mean()), "max_iterations": int(it.max()),
+                   "nan": int(np.sum(~np.isfinite(np.asarray(sols.u))))}
+            if ref is None:
+                ref, ref_t = sols, t
+            else:  # the same problems as the plain vmap: how often the plan is the same
+                du = np.abs(np.asarray(sols.u) - np.asarray(ref.u)).max(axis=(1, 2))
+                row["plans_within_1mm_of_vmap"] = int(np.sum(du <= 1e-3))
+                row["speedup_vs_vmap"] = ref_t / t
+            rows.append(row)
+            print(f"batch {b:6d} lanes {lanes!s:>6}: {t * 1e3:9.2f} ms -> {b / t:10.0f} "
+                  f"solves/s (first call {comp:.1f} s, solved/feasible "
+                  f"{row['solved_or_feasible']}/{b}, iterations mean {it.mean():.1f})",
+                  flush=True)
     out["throughput"] = rows
 
 
@@ -254,6 +272,8 @@ def main():
     ap.add_argument("--gpu", action="store_true", help="batched throughput only (no casadi)")
     ap.add_argument("--sizes", type=int, nargs="+", default=None)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--lanes", type=int, nargs="*", default=[],
+                    help="also time solve_batch(..., lanes=L) (work queue) for each L")
     ap.add_argument("--pause", type=float, default=0.3,
                     help="idle time (s) before each 'after pause' solve")
     ap.add_argument("--nan-check", type=int, default=0)

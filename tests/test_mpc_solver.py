@@ -281,3 +281,55 @@ def test_far_goal_not_accepted_at_the_cold_start():
     assert cost < 0.95 * cold_cost
     # within 0.1 %: the stop is at tol_opt on a gradient of ~1000 (float32), not exact
     assert cheapest_feasible_nearby(prob, CFG, sol.u) >= cost * (1 - 1e-3)
+
+
+def _f64(tree):
+    return jax.tree_util.tree_map(
+        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+        tree)
+
+
+@pytest.mark.parametrize("mode", ["cold", "two_starts", "warm"])
+def test_work_queue_matches_vmap(nets, mode):
+    """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives every problem the
+    plan the lockstep vmap gives it (float64, where the two follow the same iterations):
+    no problem lost, swapped or solved twice, and the returned states are the LIP rollout
+    of each problem's own initial state."""
+    with jax.enable_x64(True):
+        pp, ep = _f64(nets)
+        rng = np.random.default_rng(21)
+        probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+                                    goal=rng.uniform(-5, 15, 2), dtype=jnp.float64)
+                 for _ in range(23)]
+        batch = mpc.stack_problems(probs)
+        cfg = mpc.MPCConfig(cold_starts=2) if mode == "two_starts" else CFG
+        warm = None
+        if mode == "warm":
+            warm = jax.vmap(mpc.shift_warm_start)(mpc.solve_batch(batch, CFG))
+        ref = mpc.solve_batch(batch, cfg, warm)
+        # 5 lanes for 23 (or 46) solves: every lane is refilled several times, unevenly
+        got = mpc.solve_batch(batch, cfg, warm, lanes=5)
+        u, u_ref = np.asarray(got.u), np.asarray(ref.u)
+        same = np.abs(u - u_ref).max(axis=(1, 2)) <= 1e-8
+        assert same.mean() >= 0.9, np.abs(u - u_ref).max(axis=(1, 2))
+        np.testing.assert_array_equal(np.asarray(got.status)[same], np.asarray(ref.status)[same])
+        np.testing.assert_array_equal(np.asarray(got.stats.iterations)[same],
+                                      np.asarray(ref.stats.iterations)[same])
+        for i, prob in enumerate(probs):
+            np.testing.assert_allclose(got.x[i], S.rollout(cfg.lip, prob.x0, got.u[i]),
+                                       atol=1e-9)
+        assert np.all(np.isfinite(u))
+        if mode == "cold":  # other crowds, same shapes: no recompilation
+            before = S._solve_batch_jit._cache_size()
+            other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, P, goal=(8.0, 2.0),
+                                                           dtype=jnp.float64)
+                                        for _ in range(23)])
+            assert np.all(np.isfinite(np.asarray(mpc.solve_batch(other, cfg, lanes=5).u)))
+            assert S._solve_batch_jit._cache_size() == before
+
+
+def test_work_queue_rejects_bad_lanes(nets):
+    pp, ep = nets
+    prob = mpc.random_problem(np.random.default_rng(3), pp, ep, 2, P, goal=(8.0, 2.0))
+    with pytest.raises(ValueError, match="lanes"):
+        mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=0)

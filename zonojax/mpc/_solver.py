@@ -63,6 +63,7 @@ from zonojax.mpc._problem import (
     Solution,
     Stats,
     WarmStart,
+    problem_batch_axes,
 )
 from zonojax.zonotope import Zonotope
 
@@ -305,11 +306,90 @@ def _best_of(sols: Solution, config: MPCConfig) -> Solution:
     return jax.tree_util.tree_map(lambda a: a[k], sols)
 
 
+class _Setup(NamedTuple):
+    """What one solve fixes before iterating: the input box ``lb, ub (2N,)`` (``u_f0``
+    pinned when no first step avoids every pedestrian), which pedestrian rows are in the
+    problem ``coll_live (P,)`` and whether the crowd left no feasible first step."""
+
+    lb: jax.Array
+    ub: jax.Array
+    coll_live: jax.Array
+    grid_infeasible: jax.Array
+
+
+class _Ops(NamedTuple):
+    """The functions of one solve, closed over its problem and setup."""
+
+    evaluate: object  # w -> _Eval
+    body: object  # _State -> _State, one Newton iteration
+    primal: object  # w -> (cost, g)
+    hard_violation: object  # g -> largest violation of the hard rows
+
+
 def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
                 start, scan: _FootScan | None = None):
     """One solve; without a warm start from cold start number ``start`` (0: keep the
     speed and turn towards the goal, 1: all inputs zero). ``scan``: the first-foot grid
     scan if already done for every start (its ``v_first[start]`` is this start's)."""
+    setup, st0 = _start(problem, config, warm_start, start, scan)
+    body = _ops(problem, config, setup).body
+    st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
+    return _conclude(problem, config, setup, st)
+
+
+def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None, start,
+           scan: _FootScan | None = None) -> tuple[_Setup, _State]:
+    """The setup and the first iterate of one solve (see :func:`_solve_from`)."""
+    dt = problem.x0.dtype
+    ctx = _context(problem, config)
+    lb, ub = _input_bounds(ctx, config)
+    soft = config.ped_penalty is not None
+    n_local = 2 * config.horizon + config.horizon * config.n_rows_ego
+    big = jnp.asarray(1e30, dt)
+    w0, lam0 = _initial_guess(ctx, config, warm_start, start, lb, ub)
+    if soft:
+        lam0 = lam0.at[n_local:].set(0.0)
+    # pedestrian rows in the problem the iterations solve (all observed ones, unless the
+    # crowd leaves no feasible first step: see below)
+    coll_live = ctx.mask > 0
+    grid_infeasible = jnp.bool_(False)
+    if _scans_first_foot(config):
+        # The pedestrian constraints depend on u_f0 only. Scan it on a grid, refined twice
+        # around the least-violating point; start from the least-violating grid value
+        # nearest the initial guess if the guess violates more. If even the refined minimum
+        # violates, no plan is feasible: fix u_f0 at that minimiser (the least possible
+        # violation of every pedestrian constraint together) and optimise the rest with the
+        # then constant pedestrian rows left out; the status stays INFEASIBLE.
+        if scan is None:
+            scan = _scan_first_foot(ctx, config, lb[0], ub[0], w0[:1])
+            start = 0
+        grid, gviol, v_init = scan.grid, scan.violation, scan.v_first[start]
+        near = jnp.abs(grid - w0[0])
+        score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
+        feasible_now = v_init <= jnp.maximum(jnp.min(gviol), config.tol_feas) + 1e-6
+        s_best = grid[jnp.argmin(score)]
+        some = ctx.mask.sum() > 0
+        s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
+        u_star, v_star = scan.u_star, scan.v_star
+        grid_infeasible = some & (v_star > config.tol_feas)
+        s_init = jnp.where(grid_infeasible, u_star, s_init)
+        w0 = w0.at[0].set(s_init)
+        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, lb[0]))
+        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, ub[0]))
+        coll_live = coll_live & ~grid_infeasible
+
+    setup = _Setup(lb, ub, coll_live, grid_infeasible)
+    evaluate = _ops(problem, config, setup).evaluate
+    st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
+                 it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
+                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False),
+                 stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
+                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
+                 viol_age=jnp.int32(0))
+    return setup, st0
+
+
+def _ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
     n = config.horizon
     lip = config.lip
     dt = problem.x0.dtype
@@ -317,7 +397,7 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     p_max = problem.max_pedestrians
     n_vel, n_cont = 2 * n, n * config.n_rows_ego
     m = n_vel + n_cont + p_max * n
-    lb, ub = _input_bounds(ctx, config)
+    lb, ub, coll_live, grid_infeasible = setup
     soft = config.ped_penalty is not None
     is_coll = jnp.arange(m) >= n_vel + n_cont
     hard = ~is_coll if soft else jnp.ones((m,), bool)
@@ -377,38 +457,6 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
 
     def hard_violation(g):
         return jnp.max(jnp.where(hard, jnp.maximum(g, 0.0), 0.0))
-
-    w0, lam0 = _initial_guess(ctx, config, warm_start, start, lb, ub)
-    if soft:
-        lam0 = jnp.where(is_coll, 0.0, lam0)
-    # pedestrian rows in the problem the iterations solve (all observed ones, unless the
-    # crowd leaves no feasible first step: see below)
-    coll_live = ctx.mask > 0
-    grid_infeasible = jnp.bool_(False)
-    if _scans_first_foot(config):
-        # The pedestrian constraints depend on u_f0 only. Scan it on a grid, refined twice
-        # around the least-violating point; start from the least-violating grid value
-        # nearest the initial guess if the guess violates more. If even the refined minimum
-        # violates, no plan is feasible: fix u_f0 at that minimiser (the least possible
-        # violation of every pedestrian constraint together) and optimise the rest with the
-        # then constant pedestrian rows left out; the status stays INFEASIBLE.
-        if scan is None:
-            scan = _scan_first_foot(ctx, config, lb[0], ub[0], w0[:1])
-            start = 0
-        grid, gviol, v_init = scan.grid, scan.violation, scan.v_first[start]
-        near = jnp.abs(grid - w0[0])
-        score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
-        feasible_now = v_init <= jnp.maximum(jnp.min(gviol), config.tol_feas) + 1e-6
-        s_best = grid[jnp.argmin(score)]
-        some = ctx.mask.sum() > 0
-        s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        u_star, v_star = scan.u_star, scan.v_star
-        grid_infeasible = some & (v_star > config.tol_feas)
-        s_init = jnp.where(grid_infeasible, u_star, s_init)
-        w0 = w0.at[0].set(s_init)
-        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, lb[0]))
-        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, ub[0]))
-        coll_live = coll_live & ~grid_infeasible
 
     def body(st: _State) -> _State:
         w, lam, rho, ev = st.w, st.lam, st.rho, st.ev
@@ -530,14 +578,15 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
             pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat,
             ref_viol=ref_viol, viol_age=viol_age)
 
-    st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
-                 it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
-                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False),
-                 stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
-                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
-                 viol_age=jnp.int32(0))
-    st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
+    return _Ops(evaluate, body, primal, hard_violation)
 
+
+def _conclude(problem: MPCProblem, config: MPCConfig, setup: _Setup, st: _State) -> Solution:
+    """The solution from the last iterate ``st`` of a solve (the best iterate kept if
+    the last is worse; a braking plan if nothing finite was found)."""
+    ctx = _context(problem, config)
+    ops = _ops(problem, config, setup)
+    hard_violation, primal, u_of = ops.hard_violation, ops.primal, lambda w: w.reshape(-1, 2)
     # the last iterate vs the best one kept
     f_last, g_last = st.ev.f, st.ev.g
     viol_last = hard_violation(g_last)
@@ -762,18 +811,160 @@ def solve(problem: MPCProblem, config: MPCConfig = MPCConfig(),
 
 
 def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
-                warm_start: WarmStart | None = None) -> Solution:
-    """``solve`` vmapped over a leading batch axis of everything but the network params."""
-    return _solve_batch_jit(problems, config, warm_start)
+                warm_start: WarmStart | None = None, lanes: int | None = None) -> Solution:
+    """``solve`` over a leading batch axis of everything but the network params.
+
+    Args:
+      problems: stacked :class:`MPCProblem` (``stack_problems``), batch ``B``.
+      config: :class:`MPCConfig` (static).
+      warm_start: stacked :class:`WarmStart` ``(B, ...)`` or ``None``.
+      lanes: ``None`` (default): ``jax.vmap`` of ``solve``; the batch iterates in lockstep,
+        so every member costs as many iterations as the slowest one (up to
+        ``config.max_iter``). An int (static): a work queue of ``lanes`` solves that
+        iterate together, each lane taking the next unsolved problem as soon as its own
+        has stopped, so the work is the total of the iterations actually needed plus one
+        tail. Each problem follows the same iterations either way (the same plans up to
+        floating-point reassociation in the batched kernels). With ``cold_starts > 1``
+        every start is its own queue entry. Worth it when ``B`` is several times
+        ``lanes``; ``lanes >= B * starts`` is the plain vmap.
+    Returns:
+      :class:`Solution` with a leading axis ``B``.
+    """
+    if lanes is not None:
+        lanes = int(lanes)
+        if lanes < 1:
+            raise ValueError(f"lanes must be a positive int or None, got {lanes}")
+    return _solve_batch_jit(problems, config, warm_start, lanes)
 
 
-@partial(jax.jit, static_argnames=("config",))
-def _solve_batch_jit(problems, config, warm_start):
-    axes = MPCProblem(0, 0, 0, 0, None, None, 0, 0)
+@partial(jax.jit, static_argnames=("config", "lanes"))
+def _solve_batch_jit(problems, config, warm_start, lanes=None):
+    axes = problem_batch_axes()
+    n_starts = 1 if (warm_start is not None or config.cold_starts == 1) else config.cold_starts
+    if lanes is not None and lanes < problems.x0.shape[0] * n_starts:
+        return _solve_queue(problems, config, warm_start, lanes, n_starts)
     if warm_start is None:
         return jax.vmap(lambda p: _solve_impl(p, config, None), in_axes=(axes,))(problems)
     return jax.vmap(lambda p, w: _solve_impl(p, config, w), in_axes=(axes, 0))(
         problems, warm_start)
+
+
+_PER_PROBLEM = ("x0", "goal", "ped_history", "ped_mask", "ppn_latent", "esn_latent")
+
+
+def _take_problems(problems: MPCProblem, idx) -> MPCProblem:
+    """The problems at ``idx`` (the network parameters are shared, not indexed)."""
+    return problems.replace(**{k: getattr(problems, k)[idx] for k in _PER_PROBLEM})
+
+
+def _take(tree, idx):
+    return jax.tree_util.tree_map(lambda a: a[idx], tree)
+
+
+def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int) -> _FootScan:
+    """The first-foot scan of every problem, as ``_scan_first_foot`` computes it, with the
+    refinement run only for the problems whose grid has no feasible value: gathered
+    ``lanes`` at a time (a vmapped ``lax.cond`` would refine every problem)."""
+    axes = problem_batch_axes()
+    b = problems.x0.shape[0]
+
+    def grid_of(p, w):
+        ctx = _context(p, config)
+        lb, ub = _input_bounds(ctx, config)
+        starts = jnp.arange(1 if w is not None else config.cold_starts, dtype=jnp.int32)
+        firsts = jax.vmap(lambda k: _initial_guess(ctx, config, w, k, lb, ub)[0][0])(starts)
+        grid, gviol = _foot_grid(ctx, config, lb[0], ub[0], firsts)
+        s = firsts.shape[0]
+        return grid[:-s], gviol[:-s], gviol[-s:], lb[0], ub[0]
+
+    warm_axis = None if warm_start is None else 0
+    grid, gviol, v_first, lo, hi = jax.vmap(grid_of, in_axes=(axes, warm_axis))(
+        problems, warm_start)
+    need = jnp.min(gviol, axis=1) > config.tol_feas
+    best = jnp.argmin(gviol, axis=1)
+    u_star = jnp.take_along_axis(grid, best[:, None], 1)[:, 0]
+    v_star = jnp.min(gviol, axis=1)
+    order = jnp.argsort(~need, stable=True)  # the problems to refine first
+    count = jnp.sum(need, dtype=jnp.int32)
+    width = min(lanes, b)
+
+    def refine(p, g, v, lo_, hi_):
+        return _least_violating_foot(_context(p, config), config, lo_, hi_, g, v)
+
+    def chunk(carry):
+        c, u_s, v_s = carry
+        pos = c * width + jnp.arange(width, dtype=jnp.int32)
+        idx = order[jnp.minimum(pos, b - 1)]
+        u, v = jax.vmap(refine, in_axes=(axes, 0, 0, 0, 0))(
+            _take_problems(problems, idx), grid[idx], gviol[idx], lo[idx], hi[idx])
+        to = jnp.where(pos < count, idx, b)
+        return c + 1, u_s.at[to].set(u, mode="drop"), v_s.at[to].set(v, mode="drop")
+
+    _, u_star, v_star = jax.lax.while_loop(lambda c: c[0] * width < count, chunk,
+                                           (jnp.int32(0), u_star, v_star))
+    return _FootScan(grid, gviol, v_first, u_star, v_star)
+
+
+def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
+                 n_starts: int) -> Solution:
+    """``solve_batch`` as a work queue (see its ``lanes``).
+
+    Every (problem, start) pair is set up first (the grid scan once per problem, its
+    refinement only where the grid found no feasible value), then ``lanes`` of them
+    iterate together; after each Newton iteration a lane whose solve has
+    stopped stores its state and loads the next pair. One ``lax.while_loop`` with fixed
+    shapes, so it compiles once and runs inside ``jit``/``scan``."""
+    axes = problem_batch_axes()
+    b = problems.x0.shape[0]
+
+    warm_axis = None if warm_start is None else 0
+    scans = _queue_scans(problems, config, warm_start, lanes) if _scans_first_foot(config) \
+        else None
+
+    def set_up(p, w, scan):
+        if n_starts == 1:
+            return _take(_start(p, config, w, jnp.int32(0), scan), None)  # starts axis of 1
+        starts = jnp.arange(n_starts, dtype=jnp.int32)
+        return jax.vmap(lambda k: _start(p, config, None, k, scan))(starts)
+
+    setups, st0 = jax.vmap(set_up, in_axes=(axes, warm_axis, 0))(problems, warm_start, scans)
+    n_entries = b * n_starts
+    flat = lambda a: a.reshape((n_entries,) + a.shape[2:])
+    setups, st0 = jax.tree_util.tree_map(flat, (setups, st0))
+
+    def active(st):
+        return (~st.done) & (st.it < config.max_iter)
+
+    def iterate(p, setup, st):
+        new = _ops(p, config, setup).body(st)
+        return jax.tree_util.tree_map(lambda a, o: jnp.where(active(st), a, o), new, st)
+
+    def round_(carry):
+        owner, lane_st, nxt, final = carry
+        idx = jnp.minimum(owner, n_entries - 1)  # idle lanes (owner == n_entries) recompute
+        lane_st = jax.vmap(iterate, in_axes=(axes, 0, 0))(
+            _take_problems(problems, idx // n_starts), _take(setups, idx), lane_st)
+        stopped = (owner < n_entries) & ~active(lane_st)
+        final = jax.tree_util.tree_map(
+            lambda f, s: f.at[jnp.where(stopped, owner, n_entries)].set(s, mode="drop"),
+            final, lane_st)
+        rank = jnp.cumsum(stopped, dtype=jnp.int32) - 1
+        owner = jnp.where(stopped, jnp.minimum(nxt + rank, n_entries), owner)
+        fresh = _take(st0, jnp.minimum(owner, n_entries - 1))
+        lane_st = jax.tree_util.tree_map(lambda a, o: jnp.where(
+            stopped.reshape((-1,) + (1,) * (a.ndim - 1)), a, o), fresh, lane_st)
+        return owner, lane_st, nxt + jnp.sum(stopped, dtype=jnp.int32), final
+
+    owner0 = jnp.arange(lanes, dtype=jnp.int32)
+    carry = (owner0, _take(st0, owner0), jnp.int32(lanes), st0)
+    _, _, _, final = jax.lax.while_loop(lambda c: jnp.any(c[0] < n_entries), round_, carry)
+    entry_problems = _take_problems(problems, jnp.arange(n_entries, dtype=jnp.int32) // n_starts)
+    sols = jax.vmap(lambda p, su, s: _conclude(p, config, su, s), in_axes=(axes, 0, 0))(
+        entry_problems, setups, final)
+    if n_starts == 1:
+        return sols
+    sols = jax.tree_util.tree_map(lambda a: a.reshape((b, n_starts) + a.shape[1:]), sols)
+    return jax.vmap(lambda s: _best_of(s, config))(sols)
 
 
 @partial(jax.jit, static_argnames=("config",))

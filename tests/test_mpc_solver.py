@@ -50,6 +50,7 @@ def test_network_outputs_match_public_predict(nets, problems):
     zp, _ = ppn_predict(pp, prob.ped_history - cur[:, None], jnp.broadcast_to(dp, (P, 2)),
                         prob.ppn_latent)
     np.testing.assert_allclose(out.ped_center, zp.center + cur[:, None], atol=1e-5)
+    np.testing.assert_allclose(out.ped_gens, zp.generators, atol=1e-5)
     m = prob.ped_mask.astype(jnp.float32)
     pts = jnp.concatenate([cur[:, None], zp.center + cur[:, None]], 1) - prob.x0[:2]
     ze = esn_predict(ep, prob.goal - prob.x0[:2], (pts * m[:, None, None]).sum(0), dp,
@@ -294,21 +295,23 @@ def test_work_queue_matches_vmap(nets, mode):
     """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives every problem the
     plan the lockstep vmap gives it (float64, where the two follow the same iterations):
     no problem lost, swapped or solved twice, and the returned states are the LIP rollout
-    of each problem's own initial state."""
+    of each problem's own initial state. A 2-step horizon and 4 pedestrian slots keep the
+    compilations short; the queue's bookkeeping does not depend on either."""
+    p_max = 4
     with jax.enable_x64(True):
         pp, ep = _f64(nets)
         rng = np.random.default_rng(21)
-        probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+        probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, p_max + 1)), p_max,
                                     goal=rng.uniform(-5, 15, 2), dtype=jnp.float64)
-                 for _ in range(23)]
+                 for _ in range(17)]
         batch = mpc.stack_problems(probs)
-        cfg = mpc.MPCConfig(cold_starts=2) if mode == "two_starts" else CFG
+        cfg = mpc.MPCConfig(horizon=2, cold_starts=2 if mode == "two_starts" else 1)
         warm = None
         if mode == "warm":
-            warm = jax.vmap(mpc.shift_warm_start)(mpc.solve_batch(batch, CFG))
+            warm = jax.vmap(mpc.shift_warm_start)(mpc.solve_batch(batch, cfg))
         ref = mpc.solve_batch(batch, cfg, warm)
-        # 5 lanes for 23 (or 46) solves: every lane is refilled several times, unevenly
-        got = mpc.solve_batch(batch, cfg, warm, lanes=5)
+        # 4 lanes for 17 (or 34) solves: every lane is refilled several times, unevenly
+        got = mpc.solve_batch(batch, cfg, warm, lanes=4)
         u, u_ref = np.asarray(got.u), np.asarray(ref.u)
         same = np.abs(u - u_ref).max(axis=(1, 2)) <= 1e-8
         assert same.mean() >= 0.9, np.abs(u - u_ref).max(axis=(1, 2))
@@ -321,10 +324,10 @@ def test_work_queue_matches_vmap(nets, mode):
         assert np.all(np.isfinite(u))
         if mode == "cold":  # other crowds, same shapes: no recompilation
             before = S._solve_batch_jit._cache_size()
-            other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, P, goal=(8.0, 2.0),
-                                                           dtype=jnp.float64)
-                                        for _ in range(23)])
-            assert np.all(np.isfinite(np.asarray(mpc.solve_batch(other, cfg, lanes=5).u)))
+            other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, p_max,
+                                                           goal=(8.0, 2.0), dtype=jnp.float64)
+                                        for _ in range(17)])
+            assert np.all(np.isfinite(np.asarray(mpc.solve_batch(other, cfg, lanes=4).u)))
             assert S._solve_batch_jit._cache_size() == before
 
 

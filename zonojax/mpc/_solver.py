@@ -288,7 +288,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     if _scans_first_foot(config):
         ctx = _context(problem, config)
         lb, ub = _input_bounds(ctx, config)
-        firsts = jax.vmap(lambda k: _initial_guess(ctx, config, None, k, lb, ub)[0][0])(starts)
+        firsts = _start_feet(ctx, config, None, config.cold_starts, lb, ub)
         scan = _scan_first_foot(ctx, config, lb[0], ub[0], firsts)
     sols = jax.vmap(lambda k: _solve_from(problem, config, None, k, scan))(starts)
     return _best_of(sols, config)
@@ -658,10 +658,21 @@ def _scans_first_foot(config: MPCConfig) -> bool:
     return config.grid_points > 1 and config.ped_penalty is None
 
 
-def _scan_first_foot(ctx, config, lo, hi, firsts) -> _FootScan:
+def _start_feet(ctx, config, warm_start, n_starts: int, lb, ub):
+    """Each start's initial ``u_f0``: ``(n_starts,)`` (one with a warm start)."""
+    starts = jnp.arange(n_starts, dtype=jnp.int32)
+    return jax.vmap(lambda k: _initial_guess(ctx, config, warm_start, k, lb, ub)[0][0])(starts)
+
+
+def _grid_scan(ctx, config, lo, hi, firsts):
+    """The grid, its violations and the violation at each start's ``u_f0`` (``firsts``)."""
     grid, gviol = _foot_grid(ctx, config, lo, hi, firsts)
     s = firsts.shape[0]
-    grid, gviol, v_first = grid[:-s], gviol[:-s], gviol[-s:]
+    return grid[:-s], gviol[:-s], gviol[-s:]
+
+
+def _scan_first_foot(ctx, config, lo, hi, firsts) -> _FootScan:
+    grid, gviol, v_first = _grid_scan(ctx, config, lo, hi, firsts)
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
@@ -871,11 +882,8 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     def grid_of(p, w):
         ctx = _context(p, config)
         lb, ub = _input_bounds(ctx, config)
-        starts = jnp.arange(1 if w is not None else config.cold_starts, dtype=jnp.int32)
-        firsts = jax.vmap(lambda k: _initial_guess(ctx, config, w, k, lb, ub)[0][0])(starts)
-        grid, gviol = _foot_grid(ctx, config, lb[0], ub[0], firsts)
-        s = firsts.shape[0]
-        return grid[:-s], gviol[:-s], gviol[-s:], lb[0], ub[0]
+        firsts = _start_feet(ctx, config, w, 1 if w is not None else config.cold_starts, lb, ub)
+        return (*_grid_scan(ctx, config, lb[0], ub[0], firsts), lb[0], ub[0])
 
     warm_axis = None if warm_start is None else 0
     grid, gviol, v_first, lo, hi = jax.vmap(grid_of, in_axes=(axes, warm_axis))(

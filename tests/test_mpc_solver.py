@@ -307,8 +307,12 @@ def test_work_queue_matches_vmap(nets, mode):
         batch = mpc.stack_problems(probs)
         cfg = mpc.MPCConfig(horizon=2, cold_starts=2 if mode == "two_starts" else 1)
         warm = None
-        if mode == "warm":
-            warm = jax.vmap(mpc.shift_warm_start)(mpc.solve_batch(batch, cfg))
+        if mode == "warm":  # random inputs in the box and zero multipliers as the guess
+            lo, hi = np.asarray(cfg.lip.u_lower), np.asarray(cfg.lip.u_upper)
+            u = rng.uniform(lo, hi, (len(probs), cfg.horizon, 2))
+            mult = jax.vmap(lambda q: mpc.zero_multipliers(q, cfg),
+                            in_axes=(mpc.problem_batch_axes(),))(batch)
+            warm = mpc.WarmStart(jnp.asarray(u), mult)
         ref = mpc.solve_batch(batch, cfg, warm)
         # 4 lanes for 17 (or 34) solves: every lane is refilled several times, unevenly
         got = mpc.solve_batch(batch, cfg, warm, lanes=4)

@@ -292,10 +292,11 @@ def _f64(tree):
 
 @pytest.mark.parametrize("mode", ["cold", "two_starts", "warm"])
 def test_work_queue_matches_vmap(nets, mode):
-    """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives every problem the
-    plan the lockstep vmap gives it (float64, where the two follow the same iterations):
-    no problem lost, swapped or solved twice, and the returned states are the LIP rollout
-    of each problem's own initial state. A 2-step horizon and 4 pedestrian slots keep the
+    """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives at least 90 % of the
+    problems the lockstep vmap's plan within 1e-8 (float64; batched kernels reassociate
+    sums, which can move a hard problem's path), with the same status and iteration count:
+    no problem lost, swapped or solved twice; and every returned state is the LIP rollout
+    of that problem's own initial state. A 2-step horizon and 4 pedestrian slots keep the
     compilations short; the queue's bookkeeping does not depend on either."""
     p_max = 4
     with jax.enable_x64(True):

@@ -341,3 +341,37 @@ def test_work_queue_rejects_bad_lanes(nets):
     prob = mpc.random_problem(np.random.default_rng(3), pp, ep, 2, P, goal=(8.0, 2.0))
     with pytest.raises(ValueError, match="lanes"):
         mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=0)
+
+
+def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
+    """Pedestrians leave a feasible first step only inside a ``u_f0`` interval that the
+    grid misses (2 grid values, the interval's ends infeasible; brute force over 401
+    values). Started from a guess inside the interval, the solver must not pin ``u_f0`` at
+    the grid's least violating value: it returns a plan that is feasible when re-checked
+    with zonojax.zonotope — alone, in a lockstep batch and in the work queue."""
+    pp, ep = nets
+    cfg = mpc.MPCConfig(grid_points=2)
+    prob = mpc.random_problem(np.random.default_rng(151), pp, ep, 5, P, goal=(10.0, 5.0))
+    lo, hi = S._first_foot_box(cfg.lip, prob.x0[2], S._V_SLACK)
+    feet = np.linspace(float(lo), float(hi), 401)
+
+    @jax.jit
+    def worst(uf0):
+        u = jnp.zeros((cfg.horizon, 2), prob.x0.dtype).at[0, 0].set(uf0)
+        return jnp.max(mpc.plan_margins(prob, cfg, u).collision)
+
+    brute = np.asarray(jax.vmap(worst)(jnp.asarray(feet, prob.x0.dtype)))
+    assert brute[0] > 0.01 and brute[-1] > 0.01  # the grid's two values both collide
+    inside = feet[brute < -0.01]
+    assert inside.size and inside.max() - inside.min() < 0.5 * (hi - lo)
+    guess = jnp.zeros((cfg.horizon, 2), prob.x0.dtype).at[0, 0].set(float(np.median(inside)))
+    warm = mpc.WarmStart(guess, mpc.zero_multipliers(prob, cfg))
+    sol = mpc.solve(prob, cfg, warm)
+    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE), int(sol.status)
+    assert _check_plan(prob, sol) <= 1e-4
+    batch = mpc.stack_problems([prob, prob])
+    warms = jax.tree_util.tree_map(lambda a: jnp.stack([a, a]), warm)
+    for lanes in (None, 1):
+        sols = mpc.solve_batch(batch, cfg, warms, lanes=lanes)
+        np.testing.assert_array_less(np.asarray(sols.stats.max_violation), 1e-4)
+        np.testing.assert_allclose(sols.u[0], sol.u, atol=1e-5)

@@ -361,7 +361,7 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         # violation of every pedestrian constraint together) and optimise the rest with the
         # then constant pedestrian rows left out; the status stays INFEASIBLE.
         if scan is None:
-            scan = _scan_first_foot(ctx, config, lb[0], ub[0], w0[:1])
+            scan = _guarded_scan(ctx, config, lb[0], ub[0], w0[0])
             start = 0
         grid, gviol, v_init = scan.grid, scan.violation, scan.v_first[start]
         near = jnp.abs(grid - w0[0])
@@ -370,7 +370,11 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         s_best = grid[jnp.argmin(score)]
         some = ctx.mask.sum() > 0
         s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        u_star, v_star = scan.u_star, scan.v_star
+        # the guess is one of the values tried: a feasible guess inside a feasible interval
+        # narrower than the grid spacing is kept, not pinned at the grid's infeasible best
+        guess_best = v_init < scan.v_star
+        u_star = jnp.where(guess_best, w0[0], scan.u_star)
+        v_star = jnp.where(guess_best, v_init, scan.v_star)
         grid_infeasible = some & (v_star > config.tol_feas)
         s_init = jnp.where(grid_infeasible, u_star, s_init)
         w0 = w0.at[0].set(s_init)
@@ -667,12 +671,33 @@ def _start_feet(ctx, config, warm_start, n_starts: int, lb, ub):
 def _grid_scan(ctx, config, lo, hi, firsts):
     """The grid, its violations and the violation at each start's ``u_f0`` (``firsts``)."""
     grid, gviol = _foot_grid(ctx, config, lo, hi, firsts)
-    s = firsts.shape[0]
-    return grid[:-s], gviol[:-s], gviol[-s:]
+    k = config.grid_points
+    return grid[:k], gviol[:k], gviol[k:]
 
 
-def _scan_first_foot(ctx, config, lo, hi, firsts) -> _FootScan:
-    grid, gviol, v_first = _grid_scan(ctx, config, lo, hi, firsts)
+def _guarded_scan(ctx, config, lo, hi, first) -> _FootScan:
+    """The scan for one start whose ``u_f0`` is ``first``: skipped (a ``lax.cond``) when
+    that value already satisfies every pedestrian constraint, since the grid would then
+    change nothing (the start keeps its ``u_f0``); under ``vmap`` both branches run."""
+    v0 = _foot_violation(ctx, config, jnp.reshape(first, (1,)))
+    k = config.grid_points
+
+    def keep():
+        grid = jnp.clip(jnp.linspace(config.lip.u_f_bounds[0], config.lip.u_f_bounds[1], k,
+                                     dtype=ctx.x0.dtype), lo, hi)
+        return _FootScan(grid, jnp.broadcast_to(v0, (k,)), v0, first, v0[0])
+
+    def scan():
+        return _scan_first_foot(ctx, config, lo, hi, v0[:0], v_first=v0)
+
+    return jax.lax.cond(v0[0] <= config.tol_feas, keep, scan)
+
+
+def _scan_first_foot(ctx, config, lo, hi, firsts, v_first=None) -> _FootScan:
+    """The grid scan; ``v_first``, if given, is the violation at ``firsts``, already
+    known (then ``firsts`` is not evaluated again: pass it empty)."""
+    grid, gviol, vf = _grid_scan(ctx, config, lo, hi, firsts)
+    v_first = vf if v_first is None else v_first
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
@@ -872,44 +897,72 @@ def _take(tree, idx):
     return jax.tree_util.tree_map(lambda a: a[idx], tree)
 
 
+def _on_subset(problems: MPCProblem, need, width: int, fn, args, out):
+    """``out`` with ``fn(problem, *args)`` written into the rows where ``need`` is true,
+    computed ``width`` rows at a time (gathered, so the rows not needed cost nothing:
+    a vmapped ``lax.cond`` would compute every row). ``args`` and ``out`` are pytrees with a
+    leading problem axis; ``fn`` is batched over it."""
+    b = need.shape[0]
+    order = jnp.argsort(~need, stable=True)  # the needed rows first
+    count = jnp.sum(need, dtype=jnp.int32)
+
+    def chunk(carry):
+        c, out = carry
+        pos = c * width + jnp.arange(width, dtype=jnp.int32)
+        idx = order[jnp.minimum(pos, b - 1)]
+        res = fn(_take_problems(problems, idx), *_take(args, idx))
+        to = jnp.where(pos < count, idx, b)
+        return c + 1, jax.tree_util.tree_map(lambda o, r: o.at[to].set(r, mode="drop"), out, res)
+
+    return jax.lax.while_loop(lambda c: c[0] * width < count, chunk, (jnp.int32(0), out))[1]
+
+
 def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int) -> _FootScan:
-    """The first-foot scan of every problem, as ``_scan_first_foot`` computes it, with the
-    refinement run only for the problems whose grid has no feasible value: gathered
-    ``lanes`` at a time (a vmapped ``lax.cond`` would refine every problem)."""
+    """The first-foot scan of every problem, as ``_guarded_scan`` / ``_scan_first_foot``
+    compute it, each stage run only for the problems that need it, gathered ``lanes`` at a
+    time: the grid where some start's ``u_f0`` violates a pedestrian constraint, its
+    refinement where the grid has no feasible value either."""
     axes = problem_batch_axes()
     b = problems.x0.shape[0]
+    width = min(lanes, b)
+    n_starts = 1 if warm_start is not None else config.cold_starts
+    k = config.grid_points
 
-    def grid_of(p, w):
+    def firsts_of(p, w):
         ctx = _context(p, config)
         lb, ub = _input_bounds(ctx, config)
-        firsts = _start_feet(ctx, config, w, 1 if w is not None else config.cold_starts, lb, ub)
-        return (*_grid_scan(ctx, config, lb[0], ub[0], firsts), lb[0], ub[0])
+        firsts = _start_feet(ctx, config, w, n_starts, lb, ub)
+        return firsts, _foot_violation(ctx, config, firsts), lb[0], ub[0]
 
     warm_axis = None if warm_start is None else 0
-    grid, gviol, v_first, lo, hi = jax.vmap(grid_of, in_axes=(axes, warm_axis))(
-        problems, warm_start)
-    need = jnp.min(gviol, axis=1) > config.tol_feas
+    firsts, v_first, lo, hi = jax.vmap(firsts_of, in_axes=(axes, warm_axis))(problems,
+                                                                             warm_start)
+    # problems whose every start is feasible keep their starts (as _guarded_scan's keep)
+    need_grid = jnp.any(v_first > config.tol_feas, axis=1)
+    grid0 = jnp.linspace(config.lip.u_f_bounds[0], config.lip.u_f_bounds[1], k,
+                         dtype=problems.x0.dtype)
+    grid = jnp.clip(grid0[None, :], lo[:, None], hi[:, None])
+    gviol = jnp.broadcast_to(jnp.min(v_first, axis=1, keepdims=True), (b, k))
+
+    def grid_of(p, lo_, hi_):
+        def one(p1, l1, h1):
+            none = jnp.zeros((0,), l1.dtype)
+            return _grid_scan(_context(p1, config), config, l1, h1, none)[1]
+        return jax.vmap(one, in_axes=(axes, 0, 0))(p, lo_, hi_)
+
+    gviol = _on_subset(problems, need_grid, width, grid_of, (lo, hi), gviol)
     best = jnp.argmin(gviol, axis=1)
     u_star = jnp.take_along_axis(grid, best[:, None], 1)[:, 0]
     v_star = jnp.min(gviol, axis=1)
-    order = jnp.argsort(~need, stable=True)  # the problems to refine first
-    count = jnp.sum(need, dtype=jnp.int32)
-    width = min(lanes, b)
+    need_refine = need_grid & (v_star > config.tol_feas)
 
     def refine(p, g, v, lo_, hi_):
-        return _least_violating_foot(_context(p, config), config, lo_, hi_, g, v)
+        def one(p1, g1, v1, l1, h1):
+            return _least_violating_foot(_context(p1, config), config, l1, h1, g1, v1)
+        return jax.vmap(one, in_axes=(axes, 0, 0, 0, 0))(p, g, v, lo_, hi_)
 
-    def chunk(carry):
-        c, u_s, v_s = carry
-        pos = c * width + jnp.arange(width, dtype=jnp.int32)
-        idx = order[jnp.minimum(pos, b - 1)]
-        u, v = jax.vmap(refine, in_axes=(axes, 0, 0, 0, 0))(
-            _take_problems(problems, idx), grid[idx], gviol[idx], lo[idx], hi[idx])
-        to = jnp.where(pos < count, idx, b)
-        return c + 1, u_s.at[to].set(u, mode="drop"), v_s.at[to].set(v, mode="drop")
-
-    _, u_star, v_star = jax.lax.while_loop(lambda c: c[0] * width < count, chunk,
-                                           (jnp.int32(0), u_star, v_star))
+    u_star, v_star = _on_subset(problems, need_refine, width, refine, (grid, gviol, lo, hi),
+                                (u_star, v_star))
     return _FootScan(grid, gviol, v_first, u_star, v_star)
 
 

@@ -97,9 +97,17 @@ def test_weight_sensitivity_matches_resolving(problem):
     with jax.enable_x64(True):
         q = sens.as_float64(problem)
         w = sens.weight_sensitivity(q, cfg)
-        for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
-            up = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) + 0.01}))
-            dn = mpc.solve(q, dataclasses.replace(cfg, **{field: getattr(cfg, field) - 0.01}))
+
+        def resolve(scale):  # W_i moved through the traced factor: one compilation
+            return mpc.solve(q.replace(cost_scale=jnp.asarray(scale, jnp.float64)), cfg)
+
+        # ... which is the same problem as moving the weight in the (static) config
+        moved = mpc.solve(q, dataclasses.replace(cfg, w_pos=cfg.w_pos + 0.01))
+        np.testing.assert_allclose(resolve([1.0 + 0.01 / cfg.w_pos, 1.0]).u, moved.u,
+                                   atol=1e-7)
+        for j, (name, weight) in enumerate((("W1", cfg.w_pos), ("W2", cfg.w_heading))):
+            step = np.eye(2)[j] * 0.01 / weight
+            up, dn = resolve(1.0 + step), resolve(1.0 - step)
             assert int(up.status) == int(dn.status) == mpc.SOLVED
             fd = (np.asarray(up.u) - np.asarray(dn.u)) / 0.02
             assert w[name]["u"].shape == (cfg.horizon, 2)

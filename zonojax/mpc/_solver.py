@@ -370,11 +370,7 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         s_best = grid[jnp.argmin(score)]
         some = ctx.mask.sum() > 0
         s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        # the guess is one of the values tried: a feasible guess inside a feasible interval
-        # narrower than the grid spacing is kept, not pinned at the grid's infeasible best
-        guess_best = v_init < scan.v_star
-        u_star = jnp.where(guess_best, w0[0], scan.u_star)
-        v_star = jnp.where(guess_best, v_init, scan.v_star)
+        u_star, v_star = scan.u_star, scan.v_star
         grid_infeasible = some & (v_star > config.tol_feas)
         s_init = jnp.where(grid_infeasible, u_star, s_init)
         w0 = w0.at[0].set(s_init)
@@ -649,7 +645,7 @@ class _FootScan(NamedTuple):
     """The pedestrian rows scanned over ``u_f0``: ``grid (K,)`` and its largest violation
     ``violation (K,)``; ``v_first (S,)`` the violation at each start's own ``u_f0``;
     ``(u_star, v_star)`` the least-violating ``u_f0`` found (refined if the grid had no
-    feasible value) and its violation (m)."""
+    feasible value; the starts' own values count too) and its violation (m)."""
 
     grid: jax.Array
     violation: jax.Array
@@ -668,9 +664,30 @@ def _start_feet(ctx, config, warm_start, n_starts: int, lb, ub):
     return jax.vmap(lambda k: _initial_guess(ctx, config, warm_start, k, lb, ub)[0][0])(starts)
 
 
+def _grid_values(config, lo, hi, dtype):
+    """The ``config.grid_points`` values of ``u_f0`` scanned: across its bounds, clipped to
+    ``[lo, hi]`` (``lo, hi`` scalars or ``(B, 1)``)."""
+    lip = config.lip
+    grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points, dtype=dtype)
+    return jnp.clip(grid, lo, hi)
+
+
+def _with_starts(u_star, v_star, firsts, v_first):
+    """The least-violating value found, the starts' own ``u_f0`` (``firsts (..., S)``)
+    counted among the values tried: a start inside a feasible interval narrower than the
+    grid spacing (which the grid and its refinement can miss) is then not pinned at the
+    grid's infeasible best."""
+    j = jnp.argmin(v_first, axis=-1)[..., None]
+    u_s = jnp.take_along_axis(firsts, j, -1)[..., 0]
+    v_s = jnp.take_along_axis(v_first, j, -1)[..., 0]
+    better = v_s < v_star
+    return jnp.where(better, u_s, u_star), jnp.where(better, v_s, v_star)
+
+
 def _grid_scan(ctx, config, lo, hi, firsts):
     """The grid, its violations and the violation at each start's ``u_f0`` (``firsts``)."""
-    grid, gviol = _foot_grid(ctx, config, lo, hi, firsts)
+    grid = jnp.concatenate([_grid_values(config, lo, hi, ctx.x0.dtype), firsts])
+    gviol = _foot_violation(ctx, config, grid)
     k = config.grid_points
     return grid[:k], gviol[:k], gviol[k:]
 
@@ -679,25 +696,26 @@ def _guarded_scan(ctx, config, lo, hi, first) -> _FootScan:
     """The scan for one start whose ``u_f0`` is ``first``: skipped (a ``lax.cond``) when
     that value already satisfies every pedestrian constraint, since the grid would then
     change nothing (the start keeps its ``u_f0``); under ``vmap`` both branches run."""
-    v0 = _foot_violation(ctx, config, jnp.reshape(first, (1,)))
-    k = config.grid_points
+    first = jnp.reshape(first, (1,))
+    v0 = _foot_violation(ctx, config, first)
 
     def keep():
-        grid = jnp.clip(jnp.linspace(config.lip.u_f_bounds[0], config.lip.u_f_bounds[1], k,
-                                     dtype=ctx.x0.dtype), lo, hi)
-        return _FootScan(grid, jnp.broadcast_to(v0, (k,)), v0, first, v0[0])
+        grid = _grid_values(config, lo, hi, ctx.x0.dtype)
+        return _FootScan(grid, jnp.broadcast_to(v0, grid.shape), v0, first[0], v0[0])
 
     def scan():
-        return _scan_first_foot(ctx, config, lo, hi, v0[:0], v_first=v0)
+        return _scan_first_foot(ctx, config, lo, hi, first, v_first=v0)
 
     return jax.lax.cond(v0[0] <= config.tol_feas, keep, scan)
 
 
 def _scan_first_foot(ctx, config, lo, hi, firsts, v_first=None) -> _FootScan:
-    """The grid scan; ``v_first``, if given, is the violation at ``firsts``, already
-    known (then ``firsts`` is not evaluated again: pass it empty)."""
-    grid, gviol, vf = _grid_scan(ctx, config, lo, hi, firsts)
-    v_first = vf if v_first is None else v_first
+    """The grid scan for the starts' ``u_f0`` ``firsts (S,)``; ``v_first``, if given, is
+    their violation, already known (then not evaluated again)."""
+    if v_first is None:
+        grid, gviol, v_first = _grid_scan(ctx, config, lo, hi, firsts)
+    else:
+        grid, gviol, _ = _grid_scan(ctx, config, lo, hi, firsts[:0])
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
@@ -705,7 +723,7 @@ def _scan_first_foot(ctx, config, lo, hi, firsts, v_first=None) -> _FootScan:
         jnp.min(gviol) > config.tol_feas,
         lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
         lambda: (grid[jnp.argmin(gviol)], jnp.min(gviol)))
-    return _FootScan(grid, gviol, v_first, u_star, v_star)
+    return _FootScan(grid, gviol, v_first, *_with_starts(u_star, v_star, firsts, v_first))
 
 
 def _foot_violation(ctx, config, feet):
@@ -714,16 +732,6 @@ def _foot_violation(ctx, config, feet):
     gc = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(feet)
     v = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gc, -1.0), axis=(1, 2), initial=-1.0)
     return jnp.where(jnp.isfinite(v), v, 1e30)
-
-
-def _foot_grid(ctx, config, lo, hi, extra):
-    """``config.grid_points`` values of ``u_f0`` across its bounds (clipped to ``[lo, hi]``)
-    followed by ``extra (S,)``, and their violations."""
-    lip = config.lip
-    grid = jnp.linspace(lip.u_f_bounds[0], lip.u_f_bounds[1], config.grid_points,
-                        dtype=ctx.x0.dtype)
-    grid = jnp.concatenate([jnp.clip(grid, lo, hi), jnp.reshape(extra, (-1,))])
-    return grid, _foot_violation(ctx, config, grid)
 
 
 def _least_violating_foot(ctx, config, lo, hi, grid, gviol, refinements=2):
@@ -939,9 +947,7 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
                                                                              warm_start)
     # problems whose every start is feasible keep their starts (as _guarded_scan's keep)
     need_grid = jnp.any(v_first > config.tol_feas, axis=1)
-    grid0 = jnp.linspace(config.lip.u_f_bounds[0], config.lip.u_f_bounds[1], k,
-                         dtype=problems.x0.dtype)
-    grid = jnp.clip(grid0[None, :], lo[:, None], hi[:, None])
+    grid = _grid_values(config, lo[:, None], hi[:, None], problems.x0.dtype)
     gviol = jnp.broadcast_to(jnp.min(v_first, axis=1, keepdims=True), (b, k))
 
     def grid_of(p, lo_, hi_):
@@ -963,7 +969,7 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
 
     u_star, v_star = _on_subset(problems, need_refine, width, refine, (grid, gviol, lo, hi),
                                 (u_star, v_star))
-    return _FootScan(grid, gviol, v_first, u_star, v_star)
+    return _FootScan(grid, gviol, v_first, *_with_starts(u_star, v_star, firsts, v_first))
 
 
 def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,

@@ -1,6 +1,8 @@
 """ESN-MPC solver: geometry, feasibility re-checked with zonojax.zonotope, LIP consistency,
 KKT residual, no recompilation across crowd sizes, vmap/no-NaN, warm start, sensitivities."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -348,7 +350,9 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     grid misses (2 grid values, the interval's ends infeasible; brute force over 401
     values). Started from a guess inside the interval, the solver must not pin ``u_f0`` at
     the grid's least violating value: it returns a plan that is feasible when re-checked
-    with zonojax.zonotope — alone and in the work queue (its own scan code)."""
+    with zonojax.zonotope. The same with two cold starts, of which only the first lies in
+    the interval (the scan shared by the starts must not pin both): alone and in the work
+    queue (its own scan code)."""
     pp, ep = nets
     cfg = mpc.MPCConfig(grid_points=2)
     prob = mpc.random_problem(np.random.default_rng(151), pp, ep, 5, P, goal=(10.0, 5.0))
@@ -369,8 +373,16 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     sol = mpc.solve(prob, cfg, warm)
     assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE), int(sol.status)
     assert _check_plan(prob, sol) <= 1e-4
-    batch = mpc.stack_problems([prob, prob])
-    warms = jax.tree_util.tree_map(lambda a: jnp.stack([a, a]), warm)
-    sols = mpc.solve_batch(batch, cfg, warms, lanes=1)
+
+    two = dataclasses.replace(cfg, cold_starts=2)
+    ctx = S._context(prob, two)
+    lb, ub = S._input_bounds(ctx, two)
+    firsts = np.asarray(S._start_feet(ctx, two, None, 2, lb, ub))
+    v_firsts = np.asarray(jax.vmap(worst)(jnp.asarray(firsts, prob.x0.dtype)))
+    assert v_firsts[0] <= 0.0 < v_firsts[1], v_firsts  # start 0 inside, start 1 not
+    sol2 = mpc.solve(prob, two)
+    assert int(sol2.status) in (mpc.SOLVED, mpc.FEASIBLE), int(sol2.status)
+    assert _check_plan(prob, sol2) <= 1e-4
+    sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), two, lanes=1)
     np.testing.assert_array_less(np.asarray(sols.stats.max_violation), 1e-4)
-    np.testing.assert_allclose(sols.u[0], sol.u, atol=1e-5)
+    np.testing.assert_allclose(sols.u[0], sol2.u, atol=1e-5)

@@ -715,7 +715,8 @@ def _scan_first_foot(ctx, config, lo, hi, firsts, v_first=None) -> _FootScan:
     if v_first is None:
         grid, gviol, v_first = _grid_scan(ctx, config, lo, hi, firsts)
     else:
-        grid, gviol, _ = _grid_scan(ctx, config, lo, hi, firsts[:0])
+        grid = _grid_values(config, lo, hi, ctx.x0.dtype)
+        gviol = _foot_violation(ctx, config, grid)
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
@@ -950,13 +951,11 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     grid = _grid_values(config, lo[:, None], hi[:, None], problems.x0.dtype)
     gviol = jnp.broadcast_to(jnp.min(v_first, axis=1, keepdims=True), (b, k))
 
-    def grid_of(p, lo_, hi_):
-        def one(p1, l1, h1):
-            none = jnp.zeros((0,), l1.dtype)
-            return _grid_scan(_context(p1, config), config, l1, h1, none)[1]
-        return jax.vmap(one, in_axes=(axes, 0, 0))(p, lo_, hi_)
+    def grid_of(p, g):
+        return jax.vmap(lambda p1, g1: _foot_violation(_context(p1, config), config, g1),
+                        in_axes=(axes, 0))(p, g)
 
-    gviol = _on_subset(problems, need_grid, width, grid_of, (lo, hi), gviol)
+    gviol = _on_subset(problems, need_grid, width, grid_of, (grid,), gviol)
     best = jnp.argmin(gviol, axis=1)
     u_star = jnp.take_along_axis(grid, best[:, None], 1)[:, 0]
     v_star = jnp.min(gviol, axis=1)

@@ -4,6 +4,10 @@ devices. Compile time is reported separately; the run is the full 100 steps (no 
 with nothing recorded but the trajectories.
 
     python experiments/bench_navigate.py --trials 1000 --json bench.json
+
+``--lanes L [L ...]``: also run ESN-MPC with each step's trials solved as one work queue of
+``L`` lanes (``esn_mpc(..., lanes=L)``), on the same trials in the same run, and report the
+wall-time ratio to the lockstep vmap (``--lanes 0`` alone: lockstep only, the default).
 """
 
 from __future__ import annotations
@@ -27,8 +31,12 @@ def main() -> None:
     p.add_argument("--planner", default="esn_mpc")
     p.add_argument("--chunk", type=int, default=25)
     p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--lanes", type=int, nargs="*", default=[],
+                   help="work-queue lane counts to compare with the lockstep planner")
     p.add_argument("--json", default=None)
     a = p.parse_args()
+    if any(n < 1 for n in a.lanes):
+        p.error("--lanes must be >= 1")
 
     from zonojax._cli_navigate import _machine
     from zonojax.sim import env as E
@@ -49,6 +57,25 @@ def main() -> None:
     out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
            "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
            "trial_steps_per_s": a.trials * a.steps / min(x["run_s"] for x in runs[1:] or runs)}
+    out["queue"] = {}
+    for lanes in a.lanes:
+        q = make_planner(a.planner, lanes=lanes)
+        qruns = []
+        for r in range(a.repeats + 1):
+            t0 = time.perf_counter()
+            res = V.run_trials(env, crowd, q, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
+            qruns.append({"compile_s": res.compile_s, "run_s": res.run_s,
+                          "total_s": time.perf_counter() - t0, "summary": res.summary()})
+        best = min(x["run_s"] for x in qruns[1:] or qruns)
+        lock = min(x["run_s"] for x in runs[1:] or runs)
+        out["queue"][lanes] = {"runs": qruns, "trial_steps_per_s": a.trials * a.steps / best,
+                               "run_s_ratio_to_lockstep": best / lock}
+        print(json.dumps({"lanes": lanes, "compile_s": qruns[0]["compile_s"],
+                          "run_s": [x["run_s"] for x in qruns], "lockstep_run_s":
+                          [x["run_s"] for x in runs], "ratio": best / lock,
+                          "success_rate": qruns[-1]["summary"]["success_rate"],
+                          "collision_rate": qruns[-1]["summary"]["collision_rate"]}),
+              flush=True)
     out["densities"] = {}
     for n in [a.pedestrians] + list(a.also):
         if n == a.pedestrians:
@@ -69,7 +96,7 @@ def main() -> None:
         if a.json:
             with open(a.json, "w") as f:
                 json.dump(out, f, indent=1)
-    print(json.dumps({k: v for k, v in out.items() if k not in ("runs", "densities")}))
+    print(json.dumps({k: v for k, v in out.items() if k not in ("runs", "densities", "queue")}))
 
 
 if __name__ == "__main__":

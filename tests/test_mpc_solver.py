@@ -329,6 +329,18 @@ def test_work_queue_matches_vmap(nets, mode):
             np.testing.assert_allclose(got.x[i], S.rollout(cfg.lip, prob.x0, got.u[i]),
                                        atol=1e-9)
         assert np.all(np.isfinite(u))
+        if mode == "warm":  # only the active problems are iterated (the closed loop's use)
+            active = np.arange(len(probs)) % 3 != 1
+            part = mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active))
+            np.testing.assert_array_equal(np.asarray(part.u)[active], u[active])
+            np.testing.assert_array_equal(np.asarray(part.status)[active],
+                                          np.asarray(got.status)[active])
+            its = np.asarray(part.stats.iterations)
+            np.testing.assert_array_equal(its[active], np.asarray(got.stats.iterations)[active])
+            assert np.all(its[~active] == 0) and np.all(np.asarray(got.stats.iterations) > 0)
+            assert np.all(np.isfinite(np.asarray(part.u)))
+            with pytest.raises(ValueError, match="active"):
+                mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active[:-1]))
         if mode == "cold":  # other crowds, same shapes: no recompilation
             before = S._solve_batch_jit._cache_size()
             other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, p_max,

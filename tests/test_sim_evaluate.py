@@ -167,6 +167,63 @@ def test_time_planner_on_recorded_observations(short_run):
     assert med.shape == (5,) and np.all(med > 0) and all_t.size <= 15
 
 
+def _batched(planner):
+    """``planner`` with a ``plan_batch`` that is ``vmap(plan)``: ``run_trials`` then takes
+    its batched path (a scan over steps of a batched step) with the same per-trial plans."""
+    def plan_batch(carries, obs, keys, active):
+        return jax.vmap(planner.plan)(carries, obs, keys)
+
+    return planner._replace(name=planner.name + "_batched", plan_batch=plan_batch)
+
+
+def test_batched_step_path_equals_vmapped_trials(short_run):
+    cfg, r = short_run
+    b = V.run_trials(cfg, _social_force_crowd(), _batched(PLANNER), jax.random.PRNGKey(0), 5,
+                     chunk=4, progress=False, record_observations=True)
+    for x, y in zip(r.trajectory, b.trajectory):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-6)
+    for x, y in zip(r.metrics, b.metrics):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-6)
+    for x, y in zip(jax.tree.leaves((r.observations, r.carries)),
+                    jax.tree.leaves((b.observations, b.carries))):
+        assert x.shape == y.shape and x.shape[:2] == (5, cfg.n_steps)
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_esn_mpc_work_queue_step_matches_per_trial_solves():
+    """One closed-loop step of 8 trials with ``esn_mpc(lanes=3)`` (each step's problems as
+    one work queue): the same plans as each trial's own solve (float32: the batched kernels
+    reassociate sums, so 1e-4), and the trials that are over cost no iterations and stay."""
+    from zonojax.models import load_pretrained
+
+    ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
+    env = E.EnvConfig(n_pedestrians=40, n_steps=1)
+    crowd = _social_force_crowd()
+    lock, queue = V.esn_mpc(ppn, esn, capacity=3), V.esn_mpc(ppn, esn, capacity=3, lanes=3)
+    assert lock.plan_batch is None and queue.plan_batch is not None
+    keys = V.trial_keys(jax.random.PRNGKey(3), 8)
+    sc = V.reset_batch(env, keys)
+    s = jax.jit(jax.vmap(lambda a, c, k: V.initial_state(env, lock, a, c, k)))(
+        sc, jax.vmap(V.crowd_from_scenario)(sc), keys)
+    per_trial = jax.jit(jax.vmap(lambda st: V.loop_step(env, crowd, lock, st, crowd.params)))
+    s, _ = per_trial(s)  # warm starts from a first step
+    done = np.isin(np.arange(8), [1, 4])
+    s = s._replace(done=jnp.asarray(done))
+    a, ra = per_trial(s)
+    b, rb = jax.jit(lambda st: V.batch_step(env, crowd, queue, st, crowd.params))(s)
+    assert np.asarray(ra.observed).sum() > 0  # some trials do see pedestrians
+    np.testing.assert_allclose(rb.u[~done], ra.u[~done], atol=1e-4)
+    np.testing.assert_allclose(b.robot, a.robot, atol=1e-4)
+    np.testing.assert_allclose(b.crowd.positions, a.crowd.positions, atol=1e-4)
+    np.testing.assert_allclose(rb.info.cost[~done], ra.info.cost[~done], rtol=1e-4)
+    assert np.all(np.asarray(rb.info.iterations)[done] == 0)
+    assert np.all(np.asarray(ra.info.iterations)[done] > 0)  # per trial, they are solved
+    np.testing.assert_array_equal(b.robot[done], s.robot[done])
+    with pytest.raises(ValueError, match="lanes"):
+        V.esn_mpc(ppn, esn, coupled=False, lanes=4)
+
+
 SHARD_SCRIPT = textwrap.dedent("""
     import jax, numpy as np
     from zonojax.sim import crowds, env as E, evaluate as V
@@ -179,11 +236,16 @@ SHARD_SCRIPT = textwrap.dedent("""
     n_sharded = V.last_sharding_devices()
     b = V.run_trials(cfg, crowd, pl, jax.random.PRNGKey(2), 5, chunk=4, progress=False,
                      devices=jax.devices()[:1])
-    assert a.n_devices == 2 and b.n_devices == 1
-    for x, y in zip(a.trajectory, b.trajectory):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
-    for x, y in zip(a.metrics, b.metrics):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
+    def plan_batch(carries, obs, keys, active):  # the batched path, through shard_map
+        return jax.vmap(pl.plan)(carries, obs, keys)
+    c = V.run_trials(cfg, crowd, pl._replace(name="batched", plan_batch=plan_batch),
+                     jax.random.PRNGKey(2), 5, chunk=4, progress=False)
+    assert a.n_devices == 2 and b.n_devices == 1 and c.n_devices == 2
+    for other in (a, c):
+        for x, y in zip(other.trajectory, b.trajectory):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
+        for x, y in zip(other.metrics, b.metrics):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-5)
     print("SHARDED_OK", n_sharded)
 """)
 

@@ -52,6 +52,11 @@ def register(sub) -> None:
                         "Minkowski sum")
     p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
     p.add_argument("--chunk", type=int, default=10, help="steps per compiled scan chunk")
+    p.add_argument("--lanes", type=int, default=None,
+                   help="ESN-MPC: solve each step's trials as one work queue of this many "
+                        "lanes (the arrived trials cost nothing); 0 = vmap the trials in "
+                        f"lockstep (default: {CPU_LANES} on a CPU, where the queue ran 100 "
+                        "trials 3.5x faster; lockstep on accelerators)")
     p.add_argument("--timing-steps", type=int, default=3,
                    help="solve-time samples per trial (0: skip timing)")
     p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",
@@ -90,6 +95,18 @@ def _row(e: dict) -> str:
             f"{_fmt(e['wall_s'], '7.1f')}")
 
 
+CPU_LANES = 16  # work-queue lanes by default on a CPU (BENCHMARKS.md, closed loop)
+
+
+def _lanes(args):
+    """The ESN-MPC work-queue lanes for this run (``None`` = lockstep)."""
+    import jax
+
+    if args.lanes is None:
+        return CPU_LANES if jax.default_backend() == "cpu" else None
+    return args.lanes or None
+
+
 HEADER = (f"{'crowd':17s} {'planner':19s} {'peds':>4s} {'trials':>6s} {'success%':>7s} "
           f"{'coll%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} {'solve Hz':>8s} "
           f"{'wall s':>7s}")
@@ -100,6 +117,8 @@ def run(args) -> int:
         raise ValueError("--trials must be >= 1")
     if any(n < 0 for n in args.pedestrians):
         raise ValueError("--pedestrians must be >= 0")
+    if args.lanes is not None and args.lanes < 0:
+        raise ValueError("--lanes must be >= 0 (0 = lockstep)")
     if args.hard_constraints:
         args.ped_penalty = None
     elif args.ped_penalty is not None and not args.ped_penalty > 0:
@@ -119,14 +138,15 @@ def run(args) -> int:
     t_start = time.perf_counter()
     log(f"zonojax navigate: {args.trials} trials x {args.steps} steps, pedestrians "
         f"{args.pedestrians}, crowd {args.crowd}, planners {planners}, "
-        f"{len(jax.devices())} {jax.devices()[0].platform} device(s)")
+        f"{len(jax.devices())} {jax.devices()[0].platform} device(s), ESN-MPC "
+        + (f"work queue of {_lanes(args)} lanes" if _lanes(args) else "lockstep"))
     entries, groups, npz = [], [], {}
     fig_runs = {}
     for crowd_name in args.crowd:
         crowd = make_crowd(crowd_name, args.holdout)
         for pl_name in planners:
             planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
-                                   args.safety_margin)
+                                   args.safety_margin, _lanes(args))
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -181,6 +201,7 @@ def run(args) -> int:
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin")},
            "planners": planners, "machine": _machine(), "total_s": total}
+    out["config"]["lanes"] = _lanes(args)  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
         _write_json(args.json, out)
         print(f"wrote {args.json}")
@@ -264,7 +285,7 @@ def run_replay(args) -> int:
         for pl_name in planners:
             try:
                 planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
-                                       args.safety_margin)  # weights trained without h
+                                       args.safety_margin, _lanes(args))  # trained without h
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
                 rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,

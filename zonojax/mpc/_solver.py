@@ -856,7 +856,8 @@ def solve(problem: MPCProblem, config: MPCConfig = MPCConfig(),
 
 
 def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
-                warm_start: WarmStart | None = None, lanes: int | None = None) -> Solution:
+                warm_start: WarmStart | None = None, lanes: int | None = None,
+                active=None) -> Solution:
     """``solve`` over a leading batch axis of everything but the network params.
 
     Args:
@@ -872,6 +873,12 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
         floating-point reassociation in the batched kernels). With ``cold_starts > 1``
         every start is its own queue entry. Worth it when ``B`` is several times
         ``lanes``; ``lanes >= B * starts`` is the plain vmap.
+      active: optional ``(B,)`` bool (traced): only the problems where it is true are
+        solved; the others are set up but not iterated, and their entries are their
+        starting point, concluded as usual (``status`` and ``stats`` describe that point,
+        ``stats.iterations`` is 0). Given, the batch always runs as a work queue (``lanes``
+        or, with ``lanes=None``, one lane per problem and start), so the inactive problems
+        cost no iterations. The closed loop uses it for the trials that have arrived.
     Returns:
       :class:`Solution` with a leading axis ``B``.
     """
@@ -879,14 +886,24 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
         lanes = int(lanes)
         if lanes < 1:
             raise ValueError(f"lanes must be a positive int or None, got {lanes}")
-    return _solve_batch_jit(problems, config, warm_start, lanes)
+    if active is not None:
+        b = problems.x0.shape[0]
+        active = jnp.asarray(active)
+        if active.shape != (b,) or active.dtype != jnp.bool_:
+            raise ValueError(f"active must be a ({b},) bool array, got {active.shape} "
+                             f"{active.dtype}")
+    return _solve_batch_jit(problems, config, warm_start, lanes, active)
 
 
 @partial(jax.jit, static_argnames=("config", "lanes"))
-def _solve_batch_jit(problems, config, warm_start, lanes=None):
+def _solve_batch_jit(problems, config, warm_start, lanes=None, active=None):
     axes = problem_batch_axes()
     n_starts = 1 if (warm_start is not None or config.cold_starts == 1) else config.cold_starts
-    if lanes is not None and lanes < problems.x0.shape[0] * n_starts:
+    n_entries = problems.x0.shape[0] * n_starts
+    if active is not None:
+        return _solve_queue(problems, config, warm_start, min(lanes or n_entries, n_entries),
+                            n_starts, active)
+    if lanes is not None and lanes < n_entries:
         return _solve_queue(problems, config, warm_start, lanes, n_starts)
     if warm_start is None:
         return jax.vmap(lambda p: _solve_impl(p, config, None), in_axes=(axes,))(problems)
@@ -926,7 +943,8 @@ def _on_subset(problems: MPCProblem, need, width: int, fn, args, out):
     return jax.lax.while_loop(lambda c: c[0] * width < count, chunk, (jnp.int32(0), out))[1]
 
 
-def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int) -> _FootScan:
+def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
+                 active=None) -> _FootScan:
     """The first-foot scan of every problem, as ``_guarded_scan`` / ``_scan_first_foot``
     compute it, each stage run only for the problems that need it, gathered ``lanes`` at a
     time: the grid where some start's ``u_f0`` violates a pedestrian constraint, its
@@ -948,6 +966,8 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
                                                                              warm_start)
     # problems whose every start is feasible keep their starts (as _guarded_scan's keep)
     need_grid = jnp.any(v_first > config.tol_feas, axis=1)
+    if active is not None:
+        need_grid = need_grid & active
     grid = _grid_values(config, lo[:, None], hi[:, None], problems.x0.dtype)
     gviol = jnp.broadcast_to(jnp.min(v_first, axis=1, keepdims=True), (b, k))
 
@@ -972,20 +992,21 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
 
 
 def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
-                 n_starts: int) -> Solution:
-    """``solve_batch`` as a work queue (see its ``lanes``).
+                 n_starts: int, active=None) -> Solution:
+    """``solve_batch`` as a work queue (see its ``lanes`` and ``active``).
 
     Every (problem, start) pair is set up first (the grid scan once per problem, its
     refinement only where the grid found no feasible value), then ``lanes`` of them
     iterate together; after each Newton iteration a lane whose solve has
-    stopped stores its state and loads the next pair. One ``lax.while_loop`` with fixed
-    shapes, so it compiles once and runs inside ``jit``/``scan``."""
+    stopped stores its state and loads the next pair. Only the active pairs enter the
+    queue (lanes walk a permutation that puts them first). One ``lax.while_loop`` with
+    fixed shapes, so it compiles once and runs inside ``jit``/``scan``."""
     axes = problem_batch_axes()
     b = problems.x0.shape[0]
 
     warm_axis = None if warm_start is None else 0
-    scans = _queue_scans(problems, config, warm_start, lanes) if _scans_first_foot(config) \
-        else None
+    scans = _queue_scans(problems, config, warm_start, lanes, active) \
+        if _scans_first_foot(config) else None
 
     def set_up(p, w, scan):
         if n_starts == 1:
@@ -997,33 +1018,44 @@ def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     n_entries = b * n_starts
     flat = lambda a: a.reshape((n_entries,) + a.shape[2:])
     setups, st0 = jax.tree_util.tree_map(flat, (setups, st0))
+    if active is None:
+        order, n_todo = jnp.arange(n_entries, dtype=jnp.int32), n_entries
+    else:
+        todo = jnp.repeat(active, n_starts)
+        order = jnp.argsort(~todo, stable=True).astype(jnp.int32)  # the active entries first
+        n_todo = jnp.sum(todo, dtype=jnp.int32)
 
-    def active(st):
+    def entry(pos):  # queue position -> entry (positions past the end: idle lanes)
+        return order[jnp.minimum(pos, n_entries - 1)]
+
+    def still_going(st):
         return (~st.done) & (st.it < config.max_iter)
 
     def iterate(p, setup, st):
         new = _ops(p, config, setup).body(st)
-        return jax.tree_util.tree_map(lambda a, o: jnp.where(active(st), a, o), new, st)
+        return jax.tree_util.tree_map(lambda a, o: jnp.where(still_going(st), a, o), new, st)
 
     def round_(carry):
+        # owner: each lane's queue position; positions >= n_todo are idle lanes, which
+        # recompute some entry and store nothing
         owner, lane_st, nxt, final = carry
-        idx = jnp.minimum(owner, n_entries - 1)  # idle lanes (owner == n_entries) recompute
+        idx = entry(owner)
         lane_st = jax.vmap(iterate, in_axes=(axes, 0, 0))(
             _take_problems(problems, idx // n_starts), _take(setups, idx), lane_st)
-        stopped = (owner < n_entries) & ~active(lane_st)
+        stopped = (owner < n_todo) & ~still_going(lane_st)
         final = jax.tree_util.tree_map(
-            lambda f, s: f.at[jnp.where(stopped, owner, n_entries)].set(s, mode="drop"),
+            lambda f, s: f.at[jnp.where(stopped, idx, n_entries)].set(s, mode="drop"),
             final, lane_st)
         rank = jnp.cumsum(stopped, dtype=jnp.int32) - 1
         owner = jnp.where(stopped, jnp.minimum(nxt + rank, n_entries), owner)
-        fresh = _take(st0, jnp.minimum(owner, n_entries - 1))
+        fresh = _take(st0, entry(owner))
         lane_st = jax.tree_util.tree_map(lambda a, o: jnp.where(
             stopped.reshape((-1,) + (1,) * (a.ndim - 1)), a, o), fresh, lane_st)
         return owner, lane_st, nxt + jnp.sum(stopped, dtype=jnp.int32), final
 
     owner0 = jnp.arange(lanes, dtype=jnp.int32)
-    carry = (owner0, _take(st0, owner0), jnp.int32(lanes), st0)
-    _, _, _, final = jax.lax.while_loop(lambda c: jnp.any(c[0] < n_entries), round_, carry)
+    carry = (owner0, _take(st0, entry(owner0)), jnp.int32(lanes), st0)
+    _, _, _, final = jax.lax.while_loop(lambda c: jnp.any(c[0] < n_todo), round_, carry)
     entry_problems = _take_problems(problems, jnp.arange(n_entries, dtype=jnp.int32) // n_starts)
     sols = jax.vmap(lambda p, su, s: _conclude(p, config, su, s), in_axes=(axes, 0, 0))(
         entry_problems, setups, final)

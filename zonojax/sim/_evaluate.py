@@ -1,5 +1,7 @@
 """Batched closed-loop trials: one jitted ``lax.scan`` over steps, ``vmap`` over trials, the
-trial batch sharded over every visible device (DESIGN §7).
+trial batch sharded over every visible device (DESIGN §7). A planner with a ``plan_batch``
+(ESN-MPC's work queue) instead runs a ``lax.scan`` over batched steps on each device's
+share of the trials (``shard_map``), so that one step's problems are solved together.
 
 A *planner* and a *crowd model* plug in:
 
@@ -71,13 +73,22 @@ def plan_info(status=0, iterations=0, violation=0.0, cost=0.0) -> PlanInfo:
 
 class Planner(NamedTuple):
     """A closed-loop planner (see the module docstring). ``draw(carry, obs, key)``, if
-    given, returns ``(ego_zonotopes, ped_zonotopes, planned_states)`` for figures."""
+    given, returns ``(ego_zonotopes, ped_zonotopes, planned_states)`` for figures.
+
+    ``plan_batch(carries, obs, keys, active)``, if given, plans for every trial at once
+    (leading trial axis ``B`` on everything; ``active (B,)`` bool is false for the trials
+    that are over, whose plans are not used) and returns what ``vmap(plan)`` would:
+    ``(u (B, 2), carries, PlanInfo with (B,) leaves)``. :func:`run_trials` then steps the
+    trials together (``scan`` over steps of a batched step) instead of ``vmap`` over
+    per-trial scans, so a planner can share work across trials (ESN-MPC's work queue,
+    ``esn_mpc(..., lanes=L)``)."""
 
     name: str
     capacity: int | None
     init: Callable[[Observation], Any]
     plan: Callable[[Any, Observation, jax.Array], tuple[jax.Array, Any, PlanInfo]]
     draw: Callable | None = None
+    plan_batch: Callable | None = None
 
 
 class CrowdModel(NamedTuple):
@@ -128,13 +139,26 @@ def initial_state(env: EnvConfig, planner: Planner, sc: Scenario, crowd, key) ->
                      planner.init(obs), jnp.zeros((), bool), key)
 
 
-def loop_step(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, s: LoopState,
-              crowd_params, record_observations: bool = False):
-    """One closed-loop step of one trial: ``(state, crowd_params) -> (state, StepRecord)``."""
+def _sense(env: EnvConfig, planner: Planner, s: LoopState):
+    """What one trial's planner sees at this step, and the step's planner and crowd keys."""
     obs = observe(env, s.robot, s.robot_history, s.goal, s.crowd.history, s.crowd.mask,
                   planner.capacity)
     k_plan, k_crowd = jax.random.split(jax.random.fold_in(s.key, s.t))
+    return obs, k_plan, k_crowd
+
+
+def loop_step(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, s: LoopState,
+              crowd_params, record_observations: bool = False):
+    """One closed-loop step of one trial: ``(state, crowd_params) -> (state, StepRecord)``."""
+    obs, k_plan, k_crowd = _sense(env, planner, s)
     u, carry, info = planner.plan(s.carry, obs, k_plan)
+    return _advance(env, crowd_model, s, obs, k_crowd, u, carry, info, crowd_params,
+                    record_observations)
+
+
+def _advance(env, crowd_model, s, obs, k_crowd, u, carry, info, crowd_params,
+             record_observations):
+    """One trial's step once its planner has chosen ``u``: robot and crowd move."""
     u = jnp.where(s.done, 0.0, u)
     robot = jnp.where(s.done, s.robot, robot_step(env, s.robot, u))
     crowd = crowd_model.step(crowd_params, s.crowd, s.robot_history, k_crowd)
@@ -156,6 +180,31 @@ def _scan_chunk(env, crowd_model, planner, n, record_observations, s, crowd_para
         return loop_step(env, crowd_model, planner, st, crowd_params, record_observations)
 
     return jax.lax.scan(body, s, None, length=n)
+
+
+def batch_step(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, s: LoopState,
+               crowd_params, record_observations: bool = False, params_axis=None):
+    """One closed-loop step of a batch of trials through ``planner.plan_batch``:
+    ``(states (B, ...), crowd_params) -> (states, StepRecord (B, ...))``; the same step as
+    ``vmap(loop_step)`` (``params_axis``: 0 for per-trial crowd params, else ``None``)."""
+    obs, k_plan, k_crowd = jax.vmap(lambda st: _sense(env, planner, st))(s)
+    u, carry, info = planner.plan_batch(s.carry, obs, k_plan, ~s.done)
+    return jax.vmap(
+        lambda st, o, k, u1, c, i, cp: _advance(env, crowd_model, st, o, k, u1, c, i, cp,
+                                                record_observations),
+        in_axes=(0, 0, 0, 0, 0, 0, params_axis))(s, obs, k_crowd, u, carry, info, crowd_params)
+
+
+def _scan_chunk_batched(env, crowd_model, planner, n, record_observations, params_axis, s,
+                        crowd_params):
+    """``n`` batched steps; the records come back trial-major ``(B, n, ...)`` like
+    ``vmap(_scan_chunk)``'s."""
+    def body(st, _):
+        return batch_step(env, crowd_model, planner, st, crowd_params, record_observations,
+                          params_axis)
+
+    s, rec = jax.lax.scan(body, s, None, length=n)
+    return s, jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), rec)
 
 
 def trial_keys(key: jax.Array, n_trials: int) -> jax.Array:
@@ -283,10 +332,21 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
     compiled = _COMPILED.get(cache_key)
     compile_s = 0.0
     if compiled is None:
-        fn = jax.vmap(
-            lambda s, cp: _scan_chunk(loop_env, crowd_model, planner, c, record_observations,
-                                      s, cp),
-            in_axes=(0, p_axis))
+        if planner.plan_batch is None:
+            fn = jax.vmap(
+                lambda s, cp: _scan_chunk(loop_env, crowd_model, planner, c,
+                                          record_observations, s, cp),
+                in_axes=(0, p_axis))
+        else:
+            # each device steps its own share of the trials (the planner's batch work,
+            # e.g. a work queue, stays on the device)
+            fn = jax.shard_map(
+                lambda s, cp: _scan_chunk_batched(loop_env, crowd_model, planner, c,
+                                                  record_observations, p_axis, s, cp),
+                mesh=mesh,
+                in_specs=(PartitionSpec("trials"),
+                          PartitionSpec("trials") if p_axis == 0 else PartitionSpec()),
+                out_specs=PartitionSpec("trials"), check_vma=False)
         t0 = time.perf_counter()
         compiled = jax.jit(fn, out_shardings=shard).lower(state, crowd_params).compile()
         compile_s = time.perf_counter() - t0

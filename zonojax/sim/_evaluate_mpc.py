@@ -43,15 +43,30 @@ def _freeze_enxt(params, dp):
 
 
 def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bool = True,
-            name: str | None = None) -> Planner:
+            name: str | None = None, lanes: int | None = None) -> Planner:
     """ESN-MPC (``coupled``) or its decoupled baseline as a closed-loop planner.
 
     ``capacity``: the MPC's fixed maximum of pedestrians (the nearest sensed ones).
     The planner's ``draw`` gives the solution's zonotopes (ego with body, pedestrians).
+    ``lanes``: ``None`` (default) solves each trial's problem on its own (``run_trials``
+    vmaps the trials, so every step of the batch costs as many iterations as its slowest
+    trial); an int gives the planner a ``plan_batch`` that solves all the trials' problems
+    of a step as one work queue of ``lanes`` solves (:func:`zonojax.mpc.solve_batch` with
+    ``lanes`` and ``active``: the trials that have arrived cost no iterations). The same
+    problems and warm starts either way; the plans agree up to floating-point
+    reassociation. Only for the coupled planner (the decoupled one's networks differ per
+    trial).
     """
     from zonojax import mpc
 
     config = mpc.MPCConfig() if config is None else config
+    if lanes is not None:
+        if not coupled:
+            raise ValueError("lanes: only the coupled esn_mpc planner solves its trials as "
+                             "one work queue")
+        if int(lanes) < 1:
+            raise ValueError(f"lanes must be a positive int or None, got {lanes}")
+        lanes = int(lanes)
 
     def problem(obs, ppn, esn):
         dt = obs.robot.dtype
@@ -83,8 +98,21 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
         sol = solve(carry, obs)
         return sol.ego_zonotopes, sol.ped_zonotopes, sol.x
 
+    def plan_batch(carries, obs, keys, active):
+        b, k = obs.ped_histories.shape[:2]
+        dt = obs.robot.dtype
+        problems = mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask,
+                                  ppn_params, esn_params, jnp.zeros((b, k, LATENT_DIM), dt),
+                                  jnp.zeros((b, LATENT_DIM), dt))
+        sol = mpc.solve_batch(problems, config, warm_start=carries, lanes=lanes,
+                              active=active)
+        info = jax.vmap(plan_info)(sol.status, sol.stats.iterations, sol.stats.max_violation,
+                                   sol.stats.cost)
+        return sol.u[:, 0], mpc.shift_warm_start(sol), info
+
     default = "esn_mpc" if coupled else "esn_mpc_decoupled"
-    return Planner(name or default, capacity, init, plan, draw)
+    return Planner(name or default, capacity, init, plan, draw,
+                   plan_batch if lanes is not None else None)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,10 +8,13 @@ CROWDS = ("sgan", "social_force", "constant_velocity")
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
-                 ped_penalty: float | None = None, safety_margin: float = 0.0):
+                 ped_penalty: float | None = None, safety_margin: float = 0.0,
+                 lanes: int | None = None):
     """A planner by name. ``ped_penalty`` / ``safety_margin`` go to ESN-MPC's
     :class:`zonojax.mpc.MPCConfig` (``None`` = hard pedestrian constraints, the default;
-    the authors softened them with a penalty of 100)."""
+    the authors softened them with a penalty of 100). ``lanes``: the coupled ESN-MPC
+    solves each step's trials as one work queue of that many lanes (``esn_mpc``'s
+    ``lanes``); the other planners have no queue and ignore it."""
     from zonojax.sim import evaluate as V
 
     if name == "social_force_robot":
@@ -25,7 +28,9 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
         cfg = mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin)
-        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=name == "esn_mpc")
+        coupled = name == "esn_mpc"
+        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
+                         lanes=lanes if coupled else None)
     raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
 
 

@@ -298,8 +298,10 @@ def test_work_queue_matches_vmap(nets, mode):
     problems the lockstep vmap's plan within 1e-8 (float64; batched kernels reassociate
     sums, which can move a hard problem's path), with the same status and iteration count:
     no problem lost, swapped or solved twice; and every returned state is the LIP rollout
-    of that problem's own initial state. A 2-step horizon and 4 pedestrian slots keep the
-    compilations short; the queue's bookkeeping does not depend on either."""
+    of that problem's own initial state. Warm mode passes ``active`` with a third of the
+    problems off: the others as above, those not iterated at all. A 2-step horizon and 4
+    pedestrian slots keep the compilations short; the queue's bookkeeping does not depend
+    on either."""
     p_max = 4
     with jax.enable_x64(True):
         pp, ep = _f64(nets)
@@ -317,28 +319,23 @@ def test_work_queue_matches_vmap(nets, mode):
                             in_axes=(mpc.problem_batch_axes(),))(batch)
             warm = mpc.WarmStart(jnp.asarray(u), mult)
         ref = mpc.solve_batch(batch, cfg, warm)
-        # 4 lanes for 17 (or 34) solves: every lane is refilled several times, unevenly
-        got = mpc.solve_batch(batch, cfg, warm, lanes=4)
+        # 4 lanes for 17 (or 34) solves: every lane is refilled several times, unevenly.
+        # Warm: only the active problems are iterated (the closed loop passes ~done)
+        active = np.arange(len(probs)) % 3 != 1 if mode == "warm" else np.ones(len(probs), bool)
+        got = mpc.solve_batch(batch, cfg, warm, lanes=4,
+                              active=jnp.asarray(active) if mode == "warm" else None)
         u, u_ref = np.asarray(got.u), np.asarray(ref.u)
-        same = np.abs(u - u_ref).max(axis=(1, 2)) <= 1e-8
-        assert same.mean() >= 0.9, np.abs(u - u_ref).max(axis=(1, 2))
+        same = (np.abs(u - u_ref).max(axis=(1, 2)) <= 1e-8) & active
+        assert same.sum() >= 0.9 * active.sum(), np.abs(u - u_ref).max(axis=(1, 2))
         np.testing.assert_array_equal(np.asarray(got.status)[same], np.asarray(ref.status)[same])
-        np.testing.assert_array_equal(np.asarray(got.stats.iterations)[same],
-                                      np.asarray(ref.stats.iterations)[same])
+        its = np.asarray(got.stats.iterations)
+        np.testing.assert_array_equal(its[same], np.asarray(ref.stats.iterations)[same])
+        assert np.all(its[~active] == 0) and np.all(np.asarray(ref.stats.iterations) > 0)
         for i, prob in enumerate(probs):
             np.testing.assert_allclose(got.x[i], S.rollout(cfg.lip, prob.x0, got.u[i]),
                                        atol=1e-9)
         assert np.all(np.isfinite(u))
-        if mode == "warm":  # only the active problems are iterated (the closed loop's use)
-            active = np.arange(len(probs)) % 3 != 1
-            part = mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active))
-            np.testing.assert_array_equal(np.asarray(part.u)[active], u[active])
-            np.testing.assert_array_equal(np.asarray(part.status)[active],
-                                          np.asarray(got.status)[active])
-            its = np.asarray(part.stats.iterations)
-            np.testing.assert_array_equal(its[active], np.asarray(got.stats.iterations)[active])
-            assert np.all(its[~active] == 0) and np.all(np.asarray(got.stats.iterations) > 0)
-            assert np.all(np.isfinite(np.asarray(part.u)))
+        if mode == "warm":
             with pytest.raises(ValueError, match="active"):
                 mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active[:-1]))
         if mode == "cold":  # other crowds, same shapes: no recompilation

@@ -195,19 +195,27 @@ def test_esn_mpc_work_queue_step_matches_per_trial_solves():
     """One closed-loop step of 8 trials with ``esn_mpc(lanes=3)`` (each step's problems as
     one work queue): the same plans as each trial's own solve (float32: the batched kernels
     reassociate sums, so 1e-4), and the trials that are over cost no iterations and stay."""
+    from zonojax import mpc
     from zonojax.models import load_pretrained
 
     ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
     env = E.EnvConfig(n_pedestrians=40, n_steps=1)
     crowd = _social_force_crowd()
-    lock, queue = V.esn_mpc(ppn, esn, capacity=3), V.esn_mpc(ppn, esn, capacity=3, lanes=3)
+    cfg = mpc.MPCConfig(horizon=2)  # short compilations; the queue does not depend on N
+    lock = V.esn_mpc(ppn, esn, cfg, capacity=3)
+    queue = V.esn_mpc(ppn, esn, cfg, capacity=3, lanes=3)
     assert lock.plan_batch is None and queue.plan_batch is not None
     keys = V.trial_keys(jax.random.PRNGKey(3), 8)
     sc = V.reset_batch(env, keys)
-    s = jax.jit(jax.vmap(lambda a, c, k: V.initial_state(env, lock, a, c, k)))(
-        sc, jax.vmap(V.crowd_from_scenario)(sc), keys)
+    # warm starts as a closed loop carries them: a short step straight on, zero multipliers
+    n = cfg.horizon
+    u0 = jnp.broadcast_to(jnp.array([0.05, 0.0]), (8, n, 2))
+    mult = mpc.Multipliers(jnp.zeros((8, n, 2)), jnp.zeros((8, n, cfg.n_rows_ego)),
+                           jnp.zeros((8, 3, n)))
+    crowd0 = jax.vmap(V.crowd_from_scenario)(sc)
+    s = V.LoopState(jnp.zeros((8,), jnp.int32), sc.robot, sc.robot_history, sc.goal, crowd0,
+                    mpc.WarmStart(u0, mult), jnp.zeros((8,), bool), keys)
     per_trial = jax.jit(jax.vmap(lambda st: V.loop_step(env, crowd, lock, st, crowd.params)))
-    s, _ = per_trial(s)  # warm starts from a first step
     done = np.isin(np.arange(8), [1, 4])
     s = s._replace(done=jnp.asarray(done))
     a, ra = per_trial(s)

@@ -23,7 +23,7 @@ from zonojax.sim import evaluate as V
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (2, 30) if SMALL else (10, 100)
-CROWDS = ["sgan", "constant_velocity"] if SMALL else ["sgan", "social_force", "constant_velocity"]
+CROWDS = ["sgan"] if SMALL else ["sgan", "social_force", "constant_velocity"]
 SIZES = [10] if SMALL else [5, 15, 30]
 planner = V.make_planner("esn_mpc", "univ", ped_penalty=100.0)  # as `zonojax navigate`
 out = tempfile.mkdtemp()

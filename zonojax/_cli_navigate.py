@@ -55,8 +55,8 @@ def register(sub) -> None:
     p.add_argument("--lanes", type=int, default=None,
                    help="ESN-MPC: solve each step's trials as one work queue of this many "
                         "lanes (the arrived trials cost nothing); 0 = vmap the trials in "
-                        f"lockstep (default: {CPU_LANES} on a CPU, where the queue ran 100 "
-                        "trials 3.5x faster; lockstep on accelerators)")
+                        f"lockstep (default: {CPU_LANES} on a CPU, where the queue ran 1000 "
+                        "trials 5.3x faster; lockstep on accelerators)")
     p.add_argument("--timing-steps", type=int, default=3,
                    help="solve-time samples per trial (0: skip timing)")
     p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",

@@ -7,7 +7,7 @@ with nothing recorded but the trajectories.
 
 ``--lanes L [L ...]``: also run ESN-MPC with each step's trials solved as one work queue of
 ``L`` lanes (``esn_mpc(..., lanes=L)``), on the same trials in the same run, and report the
-wall-time ratio to the lockstep vmap (``--lanes 0`` alone: lockstep only, the default).
+wall-time ratio to the lockstep vmap (without ``--lanes``: lockstep only, the default).
 """
 
 from __future__ import annotations
@@ -46,28 +46,27 @@ def main() -> None:
     crowd = make_crowd(a.crowd)
     planner = make_planner(a.planner)
     env = E.EnvConfig(n_pedestrians=a.pedestrians, n_steps=a.steps)
-    runs = []
-    for r in range(a.repeats + 1):  # the first call compiles
-        t0 = time.perf_counter()
-        res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
-        total = time.perf_counter() - t0
-        runs.append({"compile_s": res.compile_s, "run_s": res.run_s, "total_s": total,
-                     "summary": res.summary()})
-        print(json.dumps({k: v for k, v in runs[-1].items() if k != "summary"}), flush=True)
-    out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
-           "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
-           "trial_steps_per_s": a.trials * a.steps / min(x["run_s"] for x in runs[1:] or runs)}
-    out["queue"] = {}
-    for lanes in a.lanes:
-        q = make_planner(a.planner, lanes=lanes)
-        qruns = []
+
+    def timed_runs(pl):
+        """``--repeats + 1`` runs (the first compiles; run ``r`` uses key ``r``, so every
+        planner gets the same trials) and the best run time after the first."""
+        runs = []
         for r in range(a.repeats + 1):
             t0 = time.perf_counter()
-            res = V.run_trials(env, crowd, q, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
-            qruns.append({"compile_s": res.compile_s, "run_s": res.run_s,
-                          "total_s": time.perf_counter() - t0, "summary": res.summary()})
-        best = min(x["run_s"] for x in qruns[1:] or qruns)
-        lock = min(x["run_s"] for x in runs[1:] or runs)
+            res = V.run_trials(env, crowd, pl, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
+            runs.append({"compile_s": res.compile_s, "run_s": res.run_s,
+                         "total_s": time.perf_counter() - t0, "summary": res.summary()})
+            print(json.dumps({k: v for k, v in runs[-1].items() if k != "summary"}),
+                  flush=True)
+        return runs, min(x["run_s"] for x in runs[1:] or runs)
+
+    runs, lock = timed_runs(planner)
+    out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
+           "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
+           "trial_steps_per_s": a.trials * a.steps / lock}
+    out["queue"] = {}
+    for lanes in a.lanes:
+        qruns, best = timed_runs(make_planner(a.planner, lanes=lanes))
         out["queue"][lanes] = {"runs": qruns, "trial_steps_per_s": a.trials * a.steps / best,
                                "run_s_ratio_to_lockstep": best / lock}
         print(json.dumps({"lanes": lanes, "compile_s": qruns[0]["compile_s"],

@@ -68,11 +68,12 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
             raise ValueError(f"lanes must be a positive int or None, got {lanes}")
         lanes = int(lanes)
 
-    def problem(obs, ppn, esn):
+    def problem(obs, ppn, esn):  # one trial's, or a batch's (leading axes on obs)
         dt = obs.robot.dtype
-        k = obs.ped_histories.shape[0]
+        lead = obs.robot.shape[:-1]
         return mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn, esn,
-                              jnp.zeros((k, LATENT_DIM), dt), jnp.zeros((LATENT_DIM,), dt))
+                              jnp.zeros(obs.ped_histories.shape[:-2] + (LATENT_DIM,), dt),
+                              jnp.zeros(lead + (LATENT_DIM,), dt))
 
     def nets(carry, obs):
         if coupled:
@@ -99,12 +100,7 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
         return sol.ego_zonotopes, sol.ped_zonotopes, sol.x
 
     def plan_batch(carries, obs, keys, active):
-        b, k = obs.ped_histories.shape[:2]
-        dt = obs.robot.dtype
-        problems = mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask,
-                                  ppn_params, esn_params, jnp.zeros((b, k, LATENT_DIM), dt),
-                                  jnp.zeros((b, LATENT_DIM), dt))
-        sol = mpc.solve_batch(problems, config, warm_start=carries, lanes=lanes,
+        sol = mpc.solve_batch(problem(obs, ppn_params, esn_params), config, warm_start=carries, lanes=lanes,
                               active=active)
         info = jax.vmap(plan_info)(sol.status, sol.stats.iterations, sol.stats.max_violation,
                                    sol.stats.cost)

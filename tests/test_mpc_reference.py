@@ -1,10 +1,12 @@
 """Agreement with the CasADi/IPOPT reference on fixed scenarios (needs the [reference] extra)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from zonojax import mpc
+from zonojax import models, mpc
+from zonojax.mpc import _solver as S
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
 from zonojax.mpc._reference import ReferenceSolver
@@ -74,3 +76,62 @@ def test_agrees_with_ipopt_on_fixed_scenarios():
             assert _violation(prob, at_ref.u) <= 1e-4
             assert float(at_ref.stats.cost) <= r["cost"] * (1 + 2e-3), (n, at_ref.stats.cost, r)
     assert both >= 3
+
+
+# Scenario 186 of `experiments/bench_mpc.py --agreement 200` (shipped UNIV networks, 10
+# pedestrians walking straight): the only first steps that avoid every pedestrian lie in a
+# u_f0 interval about 5 mm wide, inside one grid spacing. IPOPT finds a plan there; before
+# the scan boxed u_f0 between the nearest infeasible values it tried, our solver left the
+# interval and ended infeasible.
+NARROW_X0 = [0.692169309, 3.84783387, 0.0853762031, -0.48162964]
+NARROW_OLDEST = [[-1.63494837, 4.63285255], [3.26596475, 1.80907261],
+                 [1.61032188, 4.00814962], [0.873584747, -1.73585582],
+                 [2.61766005, 8.08582783], [-1.85765862, 6.93906927],
+                 [3.1464138, 5.84196901], [0.111773096, 3.76142454],
+                 [3.97912288, 0.624337673], [-2.91164827, -1.42007959]]
+NARROW_STEP = [[0.455566168, 0.00826025009], [0.0407300336, 0.170100502],
+               [0.00756650312, -0.00713409696], [-0.300418769, 0.448172126],
+               [-0.0572565624, -0.0918613843], [0.143191065, -0.21677603],
+               [-0.0433243683, -0.0404143333], [0.490589777, -0.288756354],
+               [-0.299165726, 0.349245991], [0.0858549731, 0.457979134]]
+
+
+def test_narrow_feasible_interval_solved_like_ipopt():
+    """Where the pedestrian-feasible ``u_f0`` form one interval narrower than half a grid
+    spacing (brute force over 4001 values), the cold solve ends feasible (re-checked) with
+    its ``u_f0`` in that interval and costs at most 1 % more than IPOPT's plan, itself
+    feasible; the work queue returns the same first step and cost."""
+    pp, ep = models.load_pretrained("ppn"), models.load_pretrained("esn")
+    oldest, step = np.asarray(NARROW_OLDEST), np.asarray(NARROW_STEP)
+    hist = oldest[:, None, :] + step[:, None, :] * np.arange(8)[None, :, None]
+    prob = mpc.make_problem(np.asarray(NARROW_X0), np.array([10.0, 10.0]), hist, pp, ep,
+                            max_pedestrians=len(hist))
+    lo, hi = S._first_foot_box(CFG.lip, prob.x0[2], S._V_SLACK)
+    feet = np.linspace(float(lo), float(hi), 4001)
+
+    def worst(uf0):
+        u = jnp.zeros((CFG.horizon, 2), prob.x0.dtype).at[0, 0].set(uf0)
+        return jnp.max(mpc.plan_margins(prob, CFG, u).collision)
+
+    brute = np.asarray(jax.jit(jax.vmap(worst))(jnp.asarray(feet, prob.x0.dtype)))
+    inside = feet[brute <= 0.0]
+    spacing = (CFG.lip.u_f_bounds[1] - CFG.lip.u_f_bounds[0]) / (CFG.grid_points - 1)
+    assert inside.size and inside.max() - inside.min() < 0.5 * spacing
+    assert np.all(np.diff(np.nonzero(brute <= 0.0)[0]) == 1)  # one interval
+
+    sol = mpc.solve(prob, CFG)
+    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+    assert _violation(prob, sol.u) <= 1e-4
+    step_f = feet[1] - feet[0]
+    assert inside.min() - step_f <= float(sol.u[0, 0]) <= inside.max() + step_f
+
+    r = ReferenceSolver(pp, ep, len(hist), CFG).solve(prob)
+    assert _violation(prob, r["u"]) <= 1e-4
+    assert float(sol.stats.cost) <= 1.01 * r["cost"], (float(sol.stats.cost), r["cost"])
+
+    # the work queue scans with its own code: the same plan up to float32 rounding (the
+    # cost is flat along the later inputs here)
+    sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=1)
+    assert _violation(prob, sols.u[1]) <= 1e-4
+    np.testing.assert_allclose(sols.u[1, 0], sol.u[0], atol=1e-5)
+    np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-5)

@@ -289,7 +289,7 @@ def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
         ctx = _context(problem, config)
         lb, ub = _input_bounds(ctx, config)
         firsts = _start_feet(ctx, config, None, config.cold_starts, lb, ub)
-        scan = _scan_first_foot(ctx, config, lb[0], ub[0], firsts)
+        scan = _guarded_scan(ctx, config, lb[0], ub[0], firsts)
     sols = jax.vmap(lambda k: _solve_from(problem, config, None, k, scan))(starts)
     return _best_of(sols, config)
 
@@ -354,28 +354,28 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
     coll_live = ctx.mask > 0
     grid_infeasible = jnp.bool_(False)
     if _scans_first_foot(config):
-        # The pedestrian constraints depend on u_f0 only. Scan it on a grid, refined twice
-        # around the least-violating point; start from the least-violating grid value
-        # nearest the initial guess if the guess violates more. If even the refined minimum
-        # violates, no plan is feasible: fix u_f0 at that minimiser (the least possible
-        # violation of every pedestrian constraint together) and optimise the rest with the
-        # then constant pedestrian rows left out; the status stays INFEASIBLE.
+        # The pedestrian constraints depend on u_f0 only. Scan it on a grid (only when the
+        # initial u_f0 violates one), refined twice around the least-violating point where
+        # the grid has no feasible value; start from a feasible value (the initial one if
+        # feasible, else the least-violating grid value nearest it, else the refined one)
+        # and keep u_f0, by its box, between the nearest infeasible values scanned either
+        # side, so that the iterations cannot leave the pedestrian-feasible interval they
+        # start in (an interval a few mm wide, say) for a region they cannot come back
+        # from. The box lies on the scanned infeasible values, so inside it the pedestrian
+        # rows, not the box, are what is active at the solution. If even the refined
+        # minimum violates, no plan is feasible: fix u_f0 at that minimiser (the least
+        # possible violation of every pedestrian constraint together) and optimise the
+        # rest with the then constant pedestrian rows left out; the status stays
+        # INFEASIBLE.
         if scan is None:
             scan = _guarded_scan(ctx, config, lb[0], ub[0], w0[0])
             start = 0
-        grid, gviol, v_init = scan.grid, scan.violation, scan.v_first[start]
-        near = jnp.abs(grid - w0[0])
-        score = jnp.where(gviol <= jnp.min(gviol) + 1e-6, near, big)
-        feasible_now = v_init <= jnp.maximum(jnp.min(gviol), config.tol_feas) + 1e-6
-        s_best = grid[jnp.argmin(score)]
         some = ctx.mask.sum() > 0
-        s_init = jnp.where(feasible_now | ~some, w0[0], s_best)
-        u_star, v_star = scan.u_star, scan.v_star
-        grid_infeasible = some & (v_star > config.tol_feas)
-        s_init = jnp.where(grid_infeasible, u_star, s_init)
-        w0 = w0.at[0].set(s_init)
-        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, lb[0]))
-        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, ub[0]))
+        u_star = scan.u_star
+        grid_infeasible = some & (scan.v_star > config.tol_feas)
+        w0 = w0.at[0].set(scan.feet[start])
+        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_lo[start]))
+        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_hi[start]))
         coll_live = coll_live & ~grid_infeasible
 
     setup = _Setup(lb, ub, coll_live, grid_infeasible)
@@ -645,13 +645,18 @@ class _FootScan(NamedTuple):
     """The pedestrian rows scanned over ``u_f0``: ``grid (K,)`` and its largest violation
     ``violation (K,)``; ``v_first (S,)`` the violation at each start's own ``u_f0``;
     ``(u_star, v_star)`` the least-violating ``u_f0`` found (refined if the grid had no
-    feasible value; the starts' own values count too) and its violation (m)."""
+    feasible value; the starts' own values count too) and its violation (m); ``feet (S,)``
+    the ``u_f0`` each start begins from and ``box_lo, box_hi (S,)`` its box (the nearest
+    infeasible values scanned either side, else the input bounds)."""
 
     grid: jax.Array
     violation: jax.Array
     v_first: jax.Array
     u_star: jax.Array
     v_star: jax.Array
+    feet: jax.Array
+    box_lo: jax.Array
+    box_hi: jax.Array
 
 
 def _scans_first_foot(config: MPCConfig) -> bool:
@@ -684,47 +689,73 @@ def _with_starts(u_star, v_star, firsts, v_first):
     return jnp.where(better, u_s, u_star), jnp.where(better, v_s, v_star)
 
 
-def _grid_scan(ctx, config, lo, hi, firsts):
-    """The grid, its violations and the violation at each start's ``u_f0`` (``firsts``)."""
-    grid = jnp.concatenate([_grid_values(config, lo, hi, ctx.x0.dtype), firsts])
-    gviol = _foot_violation(ctx, config, grid)
-    k = config.grid_points
-    return grid[:k], gviol[:k], gviol[k:]
+def _scan_result(config, lo, hi, grid, gviol, firsts, v_first, u_star, v_star, tried, v_tried,
+                 some) -> _FootScan:
+    """The scan of one problem from its values: the grid, the starts' own ``u_f0``
+    (``firsts, v_first (S,)``), the refinement's best ``(u_star, v_star)`` and every value
+    of ``u_f0`` it tried (``tried, v_tried (R,)``); ``some``: any pedestrian observed."""
+    tol = config.tol_feas
+    u_star, v_star = _with_starts(u_star, v_star, firsts, v_first)
+    gmin = jnp.min(gviol)
+    # the least-violating grid value nearest each start's own (where that one violates more)
+    near = jnp.abs(grid[None, :] - firsts[:, None])
+    score = jnp.where(gviol[None, :] <= gmin + 1e-6, near, jnp.inf)
+    s_best = grid[jnp.argmin(score, axis=1)]
+    keep_own = v_first <= jnp.maximum(gmin, tol) + 1e-6
+    feet = jnp.where(keep_own | ~some, firsts, s_best)
+    feasible = ~some | jnp.where(keep_own, v_first <= tol, gmin <= tol)
+    feet = jnp.where(feasible, feet, u_star)
+    values = jnp.concatenate([grid, tried, firsts])
+    bad = jnp.concatenate([gviol, v_tried, v_first]) > tol
+    below = bad[None, :] & (values[None, :] < feet[:, None])
+    above = bad[None, :] & (values[None, :] > feet[:, None])
+    # a search aid, not part of the problem: no derivative flows through it
+    box_lo = jax.lax.stop_gradient(jnp.max(jnp.where(below, values[None, :], lo), axis=1))
+    box_hi = jax.lax.stop_gradient(jnp.min(jnp.where(above, values[None, :], hi), axis=1))
+    return _FootScan(grid, gviol, v_first, u_star, v_star, feet, box_lo, box_hi)
 
 
-def _guarded_scan(ctx, config, lo, hi, first) -> _FootScan:
-    """The scan for one start whose ``u_f0`` is ``first``: skipped (a ``lax.cond``) when
-    that value already satisfies every pedestrian constraint, since the grid would then
-    change nothing (the start keeps its ``u_f0``); under ``vmap`` both branches run."""
-    first = jnp.reshape(first, (1,))
-    v0 = _foot_violation(ctx, config, first)
+def _guarded_scan(ctx, config, lo, hi, firsts) -> _FootScan:
+    """The scan for the starts whose ``u_f0`` are ``firsts (S,)`` (or a scalar, one start):
+    skipped (a ``lax.cond``) when each of them already satisfies every pedestrian
+    constraint, since the grid would then change nothing (every start keeps its ``u_f0``
+    and its whole box); under ``vmap`` both branches run."""
+    firsts = jnp.reshape(firsts, (-1,))
+    v0 = _foot_violation(ctx, config, firsts)
 
     def keep():
         grid = _grid_values(config, lo, hi, ctx.x0.dtype)
-        return _FootScan(grid, jnp.broadcast_to(v0, grid.shape), v0, first[0], v0[0])
+        j = jnp.argmin(v0)
+        full = jnp.ones_like(firsts)
+        return _FootScan(grid, jnp.broadcast_to(v0[j], grid.shape), v0, firsts[j], v0[j],
+                         firsts, lo * full, hi * full)
 
     def scan():
-        return _scan_first_foot(ctx, config, lo, hi, first, v_first=v0)
+        return _scan_first_foot(ctx, config, lo, hi, firsts, v0)
 
-    return jax.lax.cond(v0[0] <= config.tol_feas, keep, scan)
+    return jax.lax.cond(jnp.all(v0 <= config.tol_feas), keep, scan)
 
 
-def _scan_first_foot(ctx, config, lo, hi, firsts, v_first=None) -> _FootScan:
-    """The grid scan for the starts' ``u_f0`` ``firsts (S,)``; ``v_first``, if given, is
-    their violation, already known (then not evaluated again)."""
-    if v_first is None:
-        grid, gviol, v_first = _grid_scan(ctx, config, lo, hi, firsts)
-    else:
-        grid = _grid_values(config, lo, hi, ctx.x0.dtype)
-        gviol = _foot_violation(ctx, config, grid)
+def _scan_first_foot(ctx, config, lo, hi, firsts, v_first) -> _FootScan:
+    """The grid scan for the starts' ``u_f0`` ``firsts (S,)`` of violation ``v_first``."""
+    grid = _grid_values(config, lo, hi, ctx.x0.dtype)
+    gviol = _foot_violation(ctx, config, grid)
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
-    u_star, v_star = jax.lax.cond(
+    u_star, v_star, tried, v_tried = jax.lax.cond(
         jnp.min(gviol) > config.tol_feas,
         lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
-        lambda: (grid[jnp.argmin(gviol)], jnp.min(gviol)))
-    return _FootScan(grid, gviol, v_first, *_with_starts(u_star, v_star, firsts, v_first))
+        lambda: _unrefined(config, grid, gviol))
+    return _scan_result(config, lo, hi, grid, gviol, firsts, v_first, u_star, v_star, tried,
+                        v_tried, ctx.mask.sum() > 0)
+
+
+def _unrefined(config, grid, gviol, refinements=2):
+    """``_least_violating_foot``'s result when no refinement is needed: the grid's best,
+    and the grid itself standing for the values tried."""
+    i = jnp.argmin(gviol)
+    return grid[i], gviol[i], jnp.tile(grid, refinements), jnp.tile(gviol, refinements)
 
 
 def _foot_violation(ctx, config, feet):
@@ -738,12 +769,14 @@ def _foot_violation(ctx, config, feet):
 def _least_violating_foot(ctx, config, lo, hi, grid, gviol, refinements=2):
     """Refine the grid's least-violating ``u_f0`` by ``refinements`` rounds of
     ``grid_points`` values spanning one grid spacing either side; returns ``(u_f0,
-    violation)``, the best of every value tried."""
+    violation)``, the best of every value tried, then the values tried and their violations
+    (``(refinements * K,)`` each)."""
     k = config.grid_points
     width = (config.lip.u_f_bounds[1] - config.lip.u_f_bounds[0]) / (k - 1)
     i = jnp.argmin(gviol)
     best_u, best_v = grid[i], gviol[i]
     offsets = jnp.linspace(-1.0, 1.0, k, dtype=grid.dtype)
+    tried, v_tried = [], []
     for _ in range(refinements):
         feet = jnp.clip(best_u + width * offsets, lo, hi)
         v = _foot_violation(ctx, config, feet)
@@ -751,7 +784,9 @@ def _least_violating_foot(ctx, config, lo, hi, grid, gviol, refinements=2):
         better = v[j] < best_v
         best_u, best_v = jnp.where(better, feet[j], best_u), jnp.where(better, v[j], best_v)
         width = 2.0 * width / (k - 1)
-    return best_u, best_v
+        tried.append(feet)
+        v_tried.append(v)
+    return best_u, best_v, jnp.concatenate(tried), jnp.concatenate(v_tried)
 
 
 def _finish(ctx, config, problem, u, status, st, lam_hat, converged):
@@ -945,10 +980,10 @@ def _on_subset(problems: MPCProblem, need, width: int, fn, args, out):
 
 def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
                  active=None) -> _FootScan:
-    """The first-foot scan of every problem, as ``_guarded_scan`` / ``_scan_first_foot``
-    compute it, each stage run only for the problems that need it, gathered ``lanes`` at a
-    time: the grid where some start's ``u_f0`` violates a pedestrian constraint, its
-    refinement where the grid has no feasible value either."""
+    """The first-foot scan of every problem, as ``_guarded_scan`` computes it, each stage
+    run only for the problems that need it, gathered ``lanes`` at a time: the grid where
+    some start's ``u_f0`` violates a pedestrian constraint, its refinement where the grid
+    has no feasible value either; then each start's ``u_f0`` and box."""
     axes = problem_batch_axes()
     b = problems.x0.shape[0]
     width = min(lanes, b)
@@ -959,11 +994,11 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
         ctx = _context(p, config)
         lb, ub = _input_bounds(ctx, config)
         firsts = _start_feet(ctx, config, w, n_starts, lb, ub)
-        return firsts, _foot_violation(ctx, config, firsts), lb[0], ub[0]
+        return firsts, _foot_violation(ctx, config, firsts), lb[0], ub[0], ctx.mask.sum() > 0
 
     warm_axis = None if warm_start is None else 0
-    firsts, v_first, lo, hi = jax.vmap(firsts_of, in_axes=(axes, warm_axis))(problems,
-                                                                             warm_start)
+    firsts, v_first, lo, hi, some = jax.vmap(firsts_of, in_axes=(axes, warm_axis))(
+        problems, warm_start)
     # problems whose every start is feasible keep their starts (as _guarded_scan's keep)
     need_grid = jnp.any(v_first > config.tol_feas, axis=1)
     if active is not None:
@@ -986,9 +1021,12 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
             return _least_violating_foot(_context(p1, config), config, l1, h1, g1, v1)
         return jax.vmap(one, in_axes=(axes, 0, 0, 0, 0))(p, g, v, lo_, hi_)
 
-    u_star, v_star = _on_subset(problems, need_refine, width, refine, (grid, gviol, lo, hi),
-                                (u_star, v_star))
-    return _FootScan(grid, gviol, v_first, *_with_starts(u_star, v_star, firsts, v_first))
+    tried0, v_tried0 = jax.vmap(lambda g, v: _unrefined(config, g, v)[2:])(grid, gviol)
+    u_star, v_star, tried, v_tried = _on_subset(
+        problems, need_refine, width, refine, (grid, gviol, lo, hi),
+        (u_star, v_star, tried0, v_tried0))
+    return jax.vmap(lambda *a: _scan_result(config, *a))(
+        lo, hi, grid, gviol, firsts, v_first, u_star, v_star, tried, v_tried, some)
 
 
 def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,

@@ -751,11 +751,11 @@ def _scan_first_foot(ctx, config, lo, hi, firsts, v_first) -> _FootScan:
                         v_tried, ctx.mask.sum() > 0)
 
 
-def _unrefined(config, grid, gviol, refinements=2):
+def _unrefined(config, grid, gviol):
     """``_least_violating_foot``'s result when no refinement is needed: the grid's best,
-    and the grid itself standing for the values tried."""
+    and the grid itself standing for the values tried (same shapes)."""
     i = jnp.argmin(gviol)
-    return grid[i], gviol[i], jnp.tile(grid, refinements), jnp.tile(gviol, refinements)
+    return grid[i], gviol[i], jnp.tile(grid, _REFINEMENTS), jnp.tile(gviol, _REFINEMENTS)
 
 
 def _foot_violation(ctx, config, feet):
@@ -766,18 +766,21 @@ def _foot_violation(ctx, config, feet):
     return jnp.where(jnp.isfinite(v), v, 1e30)
 
 
-def _least_violating_foot(ctx, config, lo, hi, grid, gviol, refinements=2):
-    """Refine the grid's least-violating ``u_f0`` by ``refinements`` rounds of
+_REFINEMENTS = 2  # rounds of refinement of the u_f0 grid
+
+
+def _least_violating_foot(ctx, config, lo, hi, grid, gviol):
+    """Refine the grid's least-violating ``u_f0`` by ``_REFINEMENTS`` rounds of
     ``grid_points`` values spanning one grid spacing either side; returns ``(u_f0,
     violation)``, the best of every value tried, then the values tried and their violations
-    (``(refinements * K,)`` each)."""
+    (``(_REFINEMENTS * K,)`` each)."""
     k = config.grid_points
     width = (config.lip.u_f_bounds[1] - config.lip.u_f_bounds[0]) / (k - 1)
     i = jnp.argmin(gviol)
     best_u, best_v = grid[i], gviol[i]
     offsets = jnp.linspace(-1.0, 1.0, k, dtype=grid.dtype)
     tried, v_tried = [], []
-    for _ in range(refinements):
+    for _ in range(_REFINEMENTS):
         feet = jnp.clip(best_u + width * offsets, lo, hi)
         v = _foot_violation(ctx, config, feet)
         j = jnp.argmin(v)

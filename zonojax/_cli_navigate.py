@@ -135,18 +135,19 @@ def run(args) -> int:
     n_max = max(args.pedestrians)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
                                                                  flush=True))
+    lanes = _lanes(args)
     t_start = time.perf_counter()
     log(f"zonojax navigate: {args.trials} trials x {args.steps} steps, pedestrians "
         f"{args.pedestrians}, crowd {args.crowd}, planners {planners}, "
         f"{len(jax.devices())} {jax.devices()[0].platform} device(s), ESN-MPC "
-        + (f"work queue of {_lanes(args)} lanes" if _lanes(args) else "lockstep"))
+        + (f"work queue of {lanes} lanes" if lanes else "lockstep"))
     entries, groups, npz = [], [], {}
     fig_runs = {}
     for crowd_name in args.crowd:
         crowd = make_crowd(crowd_name, args.holdout)
         for pl_name in planners:
             planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
-                                   args.safety_margin, _lanes(args))
+                                   args.safety_margin, lanes)
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -201,7 +202,7 @@ def run(args) -> int:
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin")},
            "planners": planners, "machine": _machine(), "total_s": total}
-    out["config"]["lanes"] = _lanes(args)  # the ESN-MPC work queue's (None: lockstep)
+    out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
         _write_json(args.json, out)
         print(f"wrote {args.json}")

@@ -100,8 +100,8 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
         return sol.ego_zonotopes, sol.ped_zonotopes, sol.x
 
     def plan_batch(carries, obs, keys, active):
-        sol = mpc.solve_batch(problem(obs, ppn_params, esn_params), config, warm_start=carries, lanes=lanes,
-                              active=active)
+        sol = mpc.solve_batch(problem(obs, ppn_params, esn_params), config,
+                              warm_start=carries, lanes=lanes, active=active)
         info = jax.vmap(plan_info)(sol.status, sol.stats.iterations, sol.stats.max_violation,
                                    sol.stats.cost)
         return sol.u[:, 0], mpc.shift_warm_start(sol), info

@@ -1,5 +1,7 @@
 """Agreement with the CasADi/IPOPT reference on fixed scenarios (needs the [reference] extra)."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -135,3 +137,54 @@ def test_narrow_feasible_interval_solved_like_ipopt():
     assert _violation(prob, sols.u[1]) <= 1e-4
     np.testing.assert_allclose(sols.u[1, 0], sol.u[0], atol=1e-5)
     np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-5)
+
+
+# Scenario 9 of `experiments/bench_mpc.py --agreement 200` (shipped UNIV networks, 10
+# pedestrians walking straight): the cold start is feasible, but the first pass's iterations
+# step out of the pedestrian-feasible u_f0 interval (about [-0.019, 0.030] m) into a region
+# where the violation is flat in u_f0, stall there at the cap, and return the best feasible
+# iterate, 8.7 % above IPOPT's plan (a straight segment between the two is feasible and
+# descending: not a local minimum).
+WANDER_X0 = [0.4192536175, 3.4438574314, 0.0158870183, -0.0224914439]
+WANDER_OLDEST = [[-3.776943922, 4.512082100], [0.835741460, 3.156220198],
+                 [-0.617575645, -0.483222544], [-1.255752206, 5.802413940],
+                 [1.122469544, 5.585446358], [0.448624313, 2.884736538],
+                 [-2.173455477, 1.879212141], [1.763041615, 4.673463821],
+                 [-0.767396271, 6.525748253], [-5.207948685, 1.186997294]]
+WANDER_STEP = [[0.182101250, 0.045045376], [-0.116584361, 0.099277973],
+               [0.046704173, 0.445217557], [0.180373549, -0.117805004],
+               [0.052078009, -0.004952908], [0.218682706, -0.039745808],
+               [-0.135759592, 0.141505241], [-0.278297305, -0.328075886],
+               [0.170714736, -0.088026047], [0.406197071, 0.090560079]]
+
+
+def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
+    """The second pass (``MPCConfig.polish``, on by default) restarts such a capped
+    ``FEASIBLE`` first pass from its plan with ``u_f0`` boxed to the feasible interval: the
+    returned plan is feasible (re-checked), within 1 % of IPOPT's cost and no worse than the
+    first pass; ``stats.iterations`` counts both passes; ``solve_batch`` in lockstep and as
+    a work queue returns the same plan."""
+    pp, ep = models.load_pretrained("ppn"), models.load_pretrained("esn")
+    oldest, step = np.asarray(WANDER_OLDEST), np.asarray(WANDER_STEP)
+    hist = oldest[:, None, :] + step[:, None, :] * np.arange(8)[None, :, None]
+    prob = mpc.make_problem(np.asarray(WANDER_X0), np.array([10.0, 10.0]), hist, pp, ep,
+                            max_pedestrians=len(hist))
+    r = ReferenceSolver(pp, ep, len(hist), CFG).solve(prob)
+    assert _violation(prob, r["u"]) <= 1e-4
+
+    first = mpc.solve(prob, dataclasses.replace(CFG, polish=False))
+    assert int(first.status) == mpc.FEASIBLE and int(first.stats.iterations) == CFG.max_iter
+    assert float(first.stats.cost) > 1.05 * r["cost"]  # what the second pass is for
+
+    sol = mpc.solve(prob, CFG)
+    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+    assert _violation(prob, sol.u) <= 1e-4
+    assert abs(_violation(prob, sol.u) - float(sol.stats.max_violation)) < 1e-5
+    assert float(sol.stats.cost) <= 1.01 * r["cost"], (float(sol.stats.cost), r["cost"])
+    assert float(sol.stats.cost) <= float(first.stats.cost)
+    assert int(sol.stats.iterations) > int(first.stats.iterations)
+
+    for lanes in (None, 1):
+        sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=lanes)
+        assert _violation(prob, sols.u[1]) <= 1e-4
+        np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-4)

@@ -395,3 +395,40 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), two, lanes=1)
     np.testing.assert_array_less(np.asarray(sols.stats.max_violation), 1e-4)
     np.testing.assert_allclose(sols.u[0], sol2.u, atol=1e-5)
+
+
+def test_polish_never_worse_than_the_first_pass(nets):
+    """``MPCConfig.polish`` (the default) against ``polish=False`` on random problems with a
+    cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``: where the
+    first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
+    returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
+    ``stats.iterations`` counts both passes. ``solve_batch``, in lockstep and as a work
+    queue, returns each problem's single-solve status and cost (to 2e-3: its batched
+    float32 kernels reassociate sums, which moves a capped problem's path a little; see
+    ``test_work_queue_matches_vmap`` for the float64 comparison)."""
+    pp, ep = nets
+    rng = np.random.default_rng(31)
+    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+                                goal=rng.uniform(-5, 15, 2)) for _ in range(12)]
+    cfg = mpc.MPCConfig(max_iter=6)
+    plain = dataclasses.replace(cfg, polish=False)
+    polished = 0
+    for prob in probs:
+        first, sol = mpc.solve(prob, plain), mpc.solve(prob, cfg)
+        if int(first.status) != mpc.FEASIBLE:
+            np.testing.assert_array_equal(np.asarray(sol.u), np.asarray(first.u))
+            assert int(sol.status) == int(first.status)
+            continue
+        polished += 1
+        assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+        assert _check_plan(prob, sol) <= 1e-4
+        assert float(sol.stats.cost) <= float(first.stats.cost) * (1 + 1e-6)
+        assert int(sol.stats.iterations) > int(first.stats.iterations)
+    assert polished >= 3
+    batch = mpc.stack_problems(probs)
+    singles = [mpc.solve(p, cfg) for p in probs]
+    for lanes in (None, 3):
+        got = mpc.solve_batch(batch, cfg, lanes=lanes)
+        np.testing.assert_array_equal(np.asarray(got.status), [int(s.status) for s in singles])
+        np.testing.assert_allclose(np.asarray(got.stats.cost),
+                                   [float(s.stats.cost) for s in singles], rtol=2e-3)

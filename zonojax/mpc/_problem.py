@@ -68,6 +68,13 @@ class MPCConfig:
         (vmapped; 1: keep the current speed and turn towards the goal, 2: also all inputs
         zero) and return the best plan (feasible first, then the lowest objective). The
         NLP is nonconvex; a second start often finds the better local minimum.
+      polish: a second pass where the first stops at ``max_iter`` with a feasible but
+        unconverged plan (status ``FEASIBLE``): solve again from that plan, zero
+        multipliers, ``u_f0`` boxed to the pedestrian-feasible interval the plan lies in
+        (scanned, its ends bisected to about 8 micrometres), up to ``max_iter`` more steps,
+        and keep the better plan (feasible first, then the lower objective), so it never
+        returns a worse plan than the first pass. Hard pedestrian constraints only.
+        ``stats.iterations`` counts both passes (True).
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -91,6 +98,7 @@ class MPCConfig:
     grid_points: int = 16
     infeasible_patience: int = 6
     cold_starts: int = 1
+    polish: bool = True
     verbose: bool = False
 
     def __post_init__(self):

@@ -278,7 +278,48 @@ class _State(NamedTuple):
     viol_age: jax.Array  # iterations since then
 
 
-def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
+def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
+                polish: bool = True):
+    if not (polish and _polishes(config)):
+        return _solve_starts(problem, config, warm_start)
+    if warm_start is None and config.cold_starts > 1:
+        return _polished(problem, config, _solve_starts(problem, config, warm_start))
+    return _solve_two_pass(problem, config, warm_start)
+
+
+def _solve_two_pass(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
+    """One start, then the second pass (``MPCConfig.polish``) where the first ends
+    ``FEASIBLE`` at the cap, as two rounds of one loop, so that the Newton iteration is
+    compiled once (a second ``_solve_from`` would double the compile time)."""
+    setup0, st0 = _start(problem, config, warm_start, jnp.int32(0))
+
+    def run(setup, st):
+        body = _ops(problem, config, setup).body
+        st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st)
+        return _conclude(problem, config, setup, st)
+
+    blank = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
+                                   jax.eval_shape(run, setup0, st0))
+
+    def round_(c):
+        k, _, setup, st, first, second = c
+        sol = run(setup, st)
+        need = (k == 0) & _needs_polish(sol)
+        setup, st = jax.lax.cond(
+            need, lambda: _start(problem, config, _polish_start(sol), jnp.int32(0), None, True),
+            lambda: (setup, st))
+        st = st._replace(done=st.done | ~need)  # under vmap: the others do not iterate again
+        first = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 0, a, b), sol, first)
+        second = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 1, a, b), sol, second)
+        return k + 1, need, setup, st, first, second
+
+    k, _, _, _, first, second = jax.lax.while_loop(
+        lambda c: c[1], round_, (jnp.int32(0), jnp.bool_(True), setup0, st0, blank, blank))
+    return jax.lax.cond(k > 1, lambda: _keep_better(first, second, config), lambda: first)
+
+
+def _solve_starts(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
+    """The first pass: every start, the best plan kept."""
     if warm_start is not None or config.cold_starts == 1:
         return _solve_from(problem, config, warm_start, jnp.int32(0))
     # cold: solve from every start together (vmapped) and keep the best plan; the grid
@@ -306,6 +347,44 @@ def _best_of(sols: Solution, config: MPCConfig) -> Solution:
     return jax.tree_util.tree_map(lambda a: a[k], sols)
 
 
+def _polishes(config: MPCConfig) -> bool:
+    return config.polish and _scans_first_foot(config)
+
+
+def _needs_polish(sol: Solution):
+    """A first pass that stopped at the cap with a feasible plan (status ``FEASIBLE``)."""
+    return sol.status == FEASIBLE
+
+
+def _polish_start(sol: Solution) -> WarmStart:
+    """The second pass starts from the first pass's plan with zero multipliers."""
+    return WarmStart(sol.u, jax.tree_util.tree_map(jnp.zeros_like, sol.multipliers))
+
+
+def _keep_better(first: Solution, second: Solution, config: MPCConfig) -> Solution:
+    """The better of the two passes (feasible first, then the lower objective; the first
+    on a tie); ``stats.iterations`` counts both passes' Newton steps."""
+    best = _best_of(jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), first, second),
+                    config)
+    total = first.stats.iterations + second.stats.iterations
+    return best.replace(stats=best.stats.replace(iterations=total))
+
+
+def _polished(problem: MPCProblem, config: MPCConfig, sol: Solution) -> Solution:
+    """The second pass (``MPCConfig.polish``) of one problem: where the first stopped at the
+    cap with a feasible plan, solve again from that plan with ``u_f0`` boxed to the
+    pedestrian-feasible interval it lies in, and keep the better. A ``lax.cond`` (under
+    ``vmap`` both branches run, the second pass iterating only where it is needed)."""
+    need = _needs_polish(sol)
+
+    def run():
+        again = _solve_from(problem, config, _polish_start(sol), jnp.int32(0), polish=True,
+                            active=need)
+        return _keep_better(sol, again, config)
+
+    return jax.lax.cond(need, run, lambda: sol)
+
+
 class _Setup(NamedTuple):
     """What one solve fixes before iterating: the input box ``lb, ub (2N,)`` (``u_f0``
     pinned when no first step avoids every pedestrian), which pedestrian rows are in the
@@ -327,19 +406,27 @@ class _Ops(NamedTuple):
 
 
 def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
-                start, scan: _FootScan | None = None):
+                start, scan: _FootScan | None = None, polish: bool = False, active=None):
     """One solve; without a warm start from cold start number ``start`` (0: keep the
     speed and turn towards the goal, 1: all inputs zero). ``scan``: the first-foot grid
-    scan if already done for every start (its ``v_first[start]`` is this start's)."""
-    setup, st0 = _start(problem, config, warm_start, start, scan)
+    scan if already done for every start (its ``v_first[start]`` is this start's).
+    ``polish``: the second pass (see :func:`_start`); ``active`` (bool, traced): ``False``
+    concludes at the starting point without iterating."""
+    setup, st0 = _start(problem, config, warm_start, start, scan, polish)
+    if active is not None:
+        st0 = st0._replace(done=~active)
     body = _ops(problem, config, setup).body
     st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
     return _conclude(problem, config, setup, st)
 
 
 def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None, start,
-           scan: _FootScan | None = None) -> tuple[_Setup, _State]:
-    """The setup and the first iterate of one solve (see :func:`_solve_from`)."""
+           scan: _FootScan | None = None, polish: bool = False) -> tuple[_Setup, _State]:
+    """The setup and the first iterate of one solve (see :func:`_solve_from`). ``polish``
+    (the second pass): scan ``u_f0`` even where the start is feasible and move the ends of
+    its box from the nearest infeasible values scanned to within 0.5 micrometre of the
+    feasible interval's ends by bisection (:func:`_tightened`), so that the pedestrian rows
+    hold inside it."""
     dt = problem.x0.dtype
     ctx = _context(problem, config)
     lb, ub = _input_bounds(ctx, config)
@@ -368,7 +455,9 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         # rest with the then constant pedestrian rows left out; the status stays
         # INFEASIBLE.
         if scan is None:
-            scan = _guarded_scan(ctx, config, lb[0], ub[0], w0[0])
+            scan = _guarded_scan(ctx, config, lb[0], ub[0], w0[0], force=polish)
+            if polish:
+                scan = _tightened(ctx, config, scan)
             start = 0
         some = ctx.mask.sum() > 0
         u_star = scan.u_star
@@ -715,11 +804,12 @@ def _scan_result(config, lo, hi, grid, gviol, firsts, v_first, u_star, v_star, t
     return _FootScan(grid, gviol, v_first, u_star, v_star, feet, box_lo, box_hi)
 
 
-def _guarded_scan(ctx, config, lo, hi, firsts) -> _FootScan:
+def _guarded_scan(ctx, config, lo, hi, firsts, force: bool = False) -> _FootScan:
     """The scan for the starts whose ``u_f0`` are ``firsts (S,)`` (or a scalar, one start):
     skipped (a ``lax.cond``) when each of them already satisfies every pedestrian
     constraint, since the grid would then change nothing (every start keeps its ``u_f0``
-    and its whole box); under ``vmap`` both branches run."""
+    and its whole box); under ``vmap`` both branches run. ``force``: skipped only when no
+    pedestrian is observed (the second pass, which wants the box)."""
     firsts = jnp.reshape(firsts, (-1,))
     v0 = _foot_violation(ctx, config, firsts)
 
@@ -730,23 +820,60 @@ def _guarded_scan(ctx, config, lo, hi, firsts) -> _FootScan:
         return _FootScan(grid, jnp.broadcast_to(v0[j], grid.shape), v0, firsts[j], v0[j],
                          firsts, lo * full, hi * full)
 
-    def scan():
-        return _scan_first_foot(ctx, config, lo, hi, firsts, v0)
+    def scan():  # the second pass starts feasible: no refinement needed
+        return _scan_first_foot(ctx, config, lo, hi, firsts, v0, refine=not force)
 
-    return jax.lax.cond(jnp.all(v0 <= config.tol_feas), keep, scan)
+    skip = jnp.all(v0 <= config.tol_feas)
+    if force:
+        skip = skip & (ctx.mask.sum() == 0)
+    return jax.lax.cond(skip, keep, scan)
 
 
-def _scan_first_foot(ctx, config, lo, hi, firsts, v_first) -> _FootScan:
-    """The grid scan for the starts' ``u_f0`` ``firsts (S,)`` of violation ``v_first``."""
+_BISECTIONS = 16  # halvings of a box end's gap: 33 mm grid spacing -> about 0.5 micrometre
+
+
+def _tightened(ctx, config, scan: _FootScan) -> _FootScan:
+    """``scan`` with each start's box ends moved from the nearest infeasible values scanned
+    to the nearest infeasible value of a bisection between them and the start's (feasible)
+    ``u_f0``, within 0.5 micrometre of the feasible interval's end; an end that is itself
+    feasible (an input bound) stays, as the bisection then never moves it. Inside the box
+    the pedestrian rows then hold (but for that sliver and what a 33 mm grid can miss), so
+    the iterations cannot step into a pedestrian's set while they fix the other rows; the
+    ends stay infeasible, so at the plan a pedestrian row, not the box, is active (the box
+    carries no derivative)."""
+    ctx = jax.tree_util.tree_map(jax.lax.stop_gradient, ctx)
+    tol = config.tol_feas
+    ends = jax.lax.stop_gradient(jnp.stack([scan.box_lo, scan.box_hi]))  # (2, S)
+    feet = jax.lax.stop_gradient(jnp.broadcast_to(scan.feet, ends.shape))
+
+    def feasible(u):
+        return _foot_violation(ctx, config, u.reshape(-1)).reshape(u.shape) <= tol
+
+    def halve(_, io):
+        inner, outer = io
+        mid = 0.5 * (inner + outer)
+        ok = feasible(mid)
+        return jnp.where(ok, mid, inner), jnp.where(ok, outer, mid)
+
+    _, outer = jax.lax.fori_loop(0, _BISECTIONS, halve, (feet, ends))
+    return scan._replace(box_lo=outer[0], box_hi=outer[1])
+
+
+def _scan_first_foot(ctx, config, lo, hi, firsts, v_first, refine: bool = True) -> _FootScan:
+    """The grid scan for the starts' ``u_f0`` ``firsts (S,)`` of violation ``v_first``
+    (``refine=False``: never refined, for starts known to be feasible)."""
     grid = _grid_values(config, lo, hi, ctx.x0.dtype)
     gviol = _foot_violation(ctx, config, grid)
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
-    u_star, v_star, tried, v_tried = jax.lax.cond(
-        jnp.min(gviol) > config.tol_feas,
-        lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
-        lambda: _unrefined(config, grid, gviol))
+    if refine:
+        u_star, v_star, tried, v_tried = jax.lax.cond(
+            jnp.min(gviol) > config.tol_feas,
+            lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
+            lambda: _unrefined(config, grid, gviol))
+    else:
+        u_star, v_star, tried, v_tried = _unrefined(config, grid, gviol)
     return _scan_result(config, lo, hi, grid, gviol, firsts, v_first, u_star, v_star, tried,
                         v_tried, ctx.mask.sum() > 0)
 
@@ -917,6 +1044,9 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
         ``stats.iterations`` is 0). Given, the batch always runs as a work queue (``lanes``
         or, with ``lanes=None``, one lane per problem and start), so the inactive problems
         cost no iterations. The closed loop uses it for the trials that have arrived.
+    With ``config.polish`` (the default) the second pass then runs as a work queue over
+    the (active) problems whose first pass ended ``FEASIBLE`` at the cap, an eighth of the
+    batch's lanes wide.
     Returns:
       :class:`Solution` with a leading axis ``B``.
     """
@@ -935,6 +1065,36 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
 
 @partial(jax.jit, static_argnames=("config", "lanes"))
 def _solve_batch_jit(problems, config, warm_start, lanes=None, active=None):
+    sols = _solve_batch_pass(problems, config, warm_start, lanes, active)
+    if _polishes(config):
+        sols = _polish_batch(problems, config, sols, lanes, active)
+    return sols
+
+
+def _polish_batch(problems: MPCProblem, config: MPCConfig, sols: Solution, lanes,
+                  active=None) -> Solution:
+    """``MPCConfig.polish`` over a batch: the second pass as a work queue over the (active)
+    problems that need it only, ``_polish_lanes`` of them at a time."""
+    b = problems.x0.shape[0]
+    need = _needs_polish(sols)
+    if active is not None:
+        need = need & active
+    again = _solve_queue(problems, config, _polish_start(sols), _polish_lanes(b, lanes), 1,
+                         need, polish=True)
+    better = jax.vmap(lambda f, s: _keep_better(f, s, config))(sols, again)
+    return jax.tree_util.tree_map(
+        lambda x, y: jnp.where(need.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), better, sols)
+
+
+def _polish_lanes(b: int, lanes: int | None) -> int:
+    """Lanes of the second pass over a batch of ``b``: an eighth of the batch (at least 1),
+    at most ``lanes``. Few problems need the pass (3-6 % of the benchmark's random cold
+    problems), and a lane costs a full iteration whether or not it has a problem."""
+    return max(1, min(lanes or b, -(-b // 8)))
+
+
+def _solve_batch_pass(problems, config, warm_start, lanes=None, active=None):
+    """The first pass of ``solve_batch`` (every start, the best kept)."""
     axes = problem_batch_axes()
     n_starts = 1 if (warm_start is not None or config.cold_starts == 1) else config.cold_starts
     n_entries = problems.x0.shape[0] * n_starts
@@ -944,8 +1104,9 @@ def _solve_batch_jit(problems, config, warm_start, lanes=None, active=None):
     if lanes is not None and lanes < n_entries:
         return _solve_queue(problems, config, warm_start, lanes, n_starts)
     if warm_start is None:
-        return jax.vmap(lambda p: _solve_impl(p, config, None), in_axes=(axes,))(problems)
-    return jax.vmap(lambda p, w: _solve_impl(p, config, w), in_axes=(axes, 0))(
+        return jax.vmap(lambda p: _solve_impl(p, config, None, polish=False),
+                        in_axes=(axes,))(problems)
+    return jax.vmap(lambda p, w: _solve_impl(p, config, w, polish=False), in_axes=(axes, 0))(
         problems, warm_start)
 
 
@@ -982,7 +1143,7 @@ def _on_subset(problems: MPCProblem, need, width: int, fn, args, out):
 
 
 def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
-                 active=None) -> _FootScan:
+                 active=None, polish: bool = False) -> _FootScan:
     """The first-foot scan of every problem, as ``_guarded_scan`` computes it, each stage
     run only for the problems that need it, gathered ``lanes`` at a time: the grid where
     some start's ``u_f0`` violates a pedestrian constraint, its refinement where the grid
@@ -1002,8 +1163,11 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     warm_axis = None if warm_start is None else 0
     firsts, v_first, lo, hi, some = jax.vmap(firsts_of, in_axes=(axes, warm_axis))(
         problems, warm_start)
-    # problems whose every start is feasible keep their starts (as _guarded_scan's keep)
+    # problems whose every start is feasible keep their starts (as _guarded_scan's keep),
+    # except in the second pass, which wants their boxes
     need_grid = jnp.any(v_first > config.tol_feas, axis=1)
+    if polish:
+        need_grid = need_grid | some
     if active is not None:
         need_grid = need_grid & active
     grid = _grid_values(config, lo[:, None], hi[:, None], problems.x0.dtype)
@@ -1028,12 +1192,20 @@ def _queue_scans(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     u_star, v_star, tried, v_tried = _on_subset(
         problems, need_refine, width, refine, (grid, gviol, lo, hi),
         (u_star, v_star, tried0, v_tried0))
-    return jax.vmap(lambda *a: _scan_result(config, *a))(
+    scans = jax.vmap(lambda *a: _scan_result(config, *a))(
         lo, hi, grid, gviol, firsts, v_first, u_star, v_star, tried, v_tried, some)
+    if not polish:
+        return scans
+
+    def tighten(p, sc):
+        return jax.vmap(lambda p1, s1: _tightened(_context(p1, config), config, s1),
+                        in_axes=(axes, 0))(p, sc)
+
+    return _on_subset(problems, need_grid, width, tighten, (scans,), scans)
 
 
 def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int,
-                 n_starts: int, active=None) -> Solution:
+                 n_starts: int, active=None, polish: bool = False) -> Solution:
     """``solve_batch`` as a work queue (see its ``lanes`` and ``active``).
 
     Every (problem, start) pair is set up first (the grid scan once per problem, its
@@ -1046,7 +1218,7 @@ def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     b = problems.x0.shape[0]
 
     warm_axis = None if warm_start is None else 0
-    scans = _queue_scans(problems, config, warm_start, lanes, active) \
+    scans = _queue_scans(problems, config, warm_start, lanes, active, polish) \
         if _scans_first_foot(config) else None
 
     def set_up(p, w, scan):

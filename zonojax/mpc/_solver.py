@@ -280,42 +280,10 @@ class _State(NamedTuple):
 
 def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
                 polish: bool = True):
-    if not (polish and _polishes(config)):
-        return _solve_starts(problem, config, warm_start)
-    if warm_start is None and config.cold_starts > 1:
-        return _polished(problem, config, _solve_starts(problem, config, warm_start))
-    return _solve_two_pass(problem, config, warm_start)
-
-
-def _solve_two_pass(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
-    """One start, then the second pass (``MPCConfig.polish``) where the first ends
-    ``FEASIBLE`` at the cap, as two rounds of one loop, so that the Newton iteration is
-    compiled once (a second ``_solve_from`` would double the compile time)."""
-    setup0, st0 = _start(problem, config, warm_start, jnp.int32(0))
-
-    def run(setup, st):
-        body = _ops(problem, config, setup).body
-        st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st)
-        return _conclude(problem, config, setup, st)
-
-    blank = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
-                                   jax.eval_shape(run, setup0, st0))
-
-    def round_(c):
-        k, _, setup, st, first, second = c
-        sol = run(setup, st)
-        need = (k == 0) & _needs_polish(sol)
-        setup, st = jax.lax.cond(
-            need, lambda: _start(problem, config, _polish_start(sol), jnp.int32(0), None, True),
-            lambda: (setup, st))
-        st = st._replace(done=st.done | ~need)  # under vmap: the others do not iterate again
-        first = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 0, a, b), sol, first)
-        second = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 1, a, b), sol, second)
-        return k + 1, need, setup, st, first, second
-
-    k, _, _, _, first, second = jax.lax.while_loop(
-        lambda c: c[1], round_, (jnp.int32(0), jnp.bool_(True), setup0, st0, blank, blank))
-    return jax.lax.cond(k > 1, lambda: _keep_better(first, second, config), lambda: first)
+    sol = _solve_starts(problem, config, warm_start)
+    if polish and _polishes(config):
+        sol = _polished(problem, config, sol)
+    return sol
 
 
 def _solve_starts(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):

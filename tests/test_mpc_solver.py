@@ -398,7 +398,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
 
 
 def test_polish_never_worse_than_the_first_pass(nets):
-    """``MPCConfig.polish`` (the default) against ``polish=False`` on random problems with a
+    """``MPCConfig(polish=True)`` against the default (no second pass) on random problems with a
     cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``: where the
     first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
     returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
@@ -410,7 +410,7 @@ def test_polish_never_worse_than_the_first_pass(nets):
     rng = np.random.default_rng(31)
     probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
                                 goal=rng.uniform(-5, 15, 2)) for _ in range(12)]
-    cfg = mpc.MPCConfig(max_iter=6)
+    cfg = mpc.MPCConfig(max_iter=6, polish=True)
     plain = dataclasses.replace(cfg, polish=False)
     polished = 0
     for prob in probs:

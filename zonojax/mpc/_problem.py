@@ -71,10 +71,12 @@ class MPCConfig:
       polish: a second pass where the first stops at ``max_iter`` with a feasible but
         unconverged plan (status ``FEASIBLE``): solve again from that plan, zero
         multipliers, ``u_f0`` boxed to the pedestrian-feasible interval the plan lies in
-        (scanned, its ends bisected to about 8 micrometres), up to ``max_iter`` more steps,
+        (scanned, its ends bisected to within 0.5 micrometre), up to ``max_iter`` more steps,
         and keep the better plan (feasible first, then the lower objective), so it never
         returns a worse plan than the first pass. Hard pedestrian constraints only.
-        ``stats.iterations`` counts both passes (True).
+        ``stats.iterations`` counts both passes. Off by default (False): with it on, XLA
+        crashed compiling two of the larger programs that contain the solver (a forward-mode
+        sensitivity and a batched closed-loop reset) in CI on 2026-12-18.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -98,7 +100,7 @@ class MPCConfig:
     grid_points: int = 16
     infeasible_patience: int = 6
     cold_starts: int = 1
-    polish: bool = True
+    polish: bool = False
     verbose: bool = False
 
     def __post_init__(self):

@@ -398,9 +398,9 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
 
 
 def test_polish_never_worse_than_the_first_pass(nets):
-    """``MPCConfig(polish=True)`` against the default (no second pass) on random problems with a
-    cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``: where the
-    first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
+    """``MPCConfig(polish=True)`` against the default (no second pass) on random problems
+    with a cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``:
+    where the first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
     returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
     ``stats.iterations`` counts both passes. ``solve_batch``, in lockstep and as a work
     queue, returns each problem's single-solve status and cost (to 2e-3: its batched

@@ -1012,7 +1012,7 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
         ``stats.iterations`` is 0). Given, the batch always runs as a work queue (``lanes``
         or, with ``lanes=None``, one lane per problem and start), so the inactive problems
         cost no iterations. The closed loop uses it for the trials that have arrived.
-    With ``config.polish`` (the default) the second pass then runs as a work queue over
+    With ``MPCConfig(polish=True)`` the second pass then runs as a work queue over
     the (active) problems whose first pass ended ``FEASIBLE`` at the cap, an eighth of the
     batch's lanes wide.
     Returns:

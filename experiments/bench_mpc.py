@@ -6,7 +6,7 @@
     python experiments/bench_mpc.py --gpu --sizes 16384 --lanes 2048 4096   # + work queue
     python experiments/bench_mpc.py --nan-check 10000     # randomized edge cases, no NaN
     python experiments/bench_mpc.py --cold-starts 2       # the two-start configuration
-    python experiments/bench_mpc.py --polish              # with the second pass
+    python experiments/bench_mpc.py --no-polish           # without the second pass
 
 Networks: the shipped pretrained PPN/ESN if ``zonojax.models.load_pretrained`` has them,
 else the hand-built stand-ins of ``zonojax.mpc.demo_params`` (said in the output).
@@ -283,8 +283,10 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cold-starts", type=int, default=1,
                     help="MPCConfig.cold_starts (1 = default; 2 = also from zero inputs)")
-    ap.add_argument("--polish", action="store_true",
-                    help="MPCConfig(polish=True): a second pass after a capped FEASIBLE end")
+    ap.add_argument("--polish", action=argparse.BooleanOptionalAction,
+                    default=mpc.MPCConfig().polish,
+                    help="MPCConfig.polish, the second pass after a capped FEASIBLE end "
+                         "(default: on; --no-polish for the one-pass solver)")
     ap.add_argument("--max-iter", type=int, default=None,
                     help="MPCConfig.max_iter (default: the config's)")
     ap.add_argument("--json", default=None)

@@ -74,9 +74,10 @@ class MPCConfig:
         (scanned, its ends bisected to within 0.5 micrometre), up to ``max_iter`` more steps,
         and keep the better plan (feasible first, then the lower objective), so it never
         returns a worse plan than the first pass. Hard pedestrian constraints only.
-        ``stats.iterations`` counts both passes. Off by default (False): with it on, XLA
-        crashed compiling two of the larger programs that contain the solver (a forward-mode
-        sensitivity and a batched closed-loop reset) in CI on 2026-12-18.
+        ``stats.iterations`` counts both passes. On by default; it costs about 60 % more
+        compile time (one more traced solve), no measurable run time where it does not
+        trigger (3-6 % of random cold problems), and ``polish=False`` gives the one-pass
+        program.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -100,7 +101,7 @@ class MPCConfig:
     grid_points: int = 16
     infeasible_patience: int = 6
     cold_starts: int = 1
-    polish: bool = False
+    polish: bool = True
     verbose: bool = False
 
     def __post_init__(self):

@@ -6,7 +6,7 @@
     python experiments/bench_mpc.py --gpu --sizes 16384 --lanes 2048 4096   # + work queue
     python experiments/bench_mpc.py --nan-check 10000     # randomized edge cases, no NaN
     python experiments/bench_mpc.py --cold-starts 2       # the two-start configuration
-    python experiments/bench_mpc.py --no-polish           # without the second pass
+    python experiments/bench_mpc.py --polish              # with the second pass
 
 Networks: the shipped pretrained PPN/ESN if ``zonojax.models.load_pretrained`` has them,
 else the hand-built stand-ins of ``zonojax.mpc.demo_params`` (said in the output).
@@ -286,7 +286,7 @@ def main():
     ap.add_argument("--polish", action=argparse.BooleanOptionalAction,
                     default=mpc.MPCConfig().polish,
                     help="MPCConfig.polish, the second pass after a capped FEASIBLE end "
-                         "(default: on; --no-polish for the one-pass solver)")
+                         "(default: the config's, off)")
     ap.add_argument("--max-iter", type=int, default=None,
                     help="MPCConfig.max_iter (default: the config's)")
     ap.add_argument("--json", default=None)

@@ -16,7 +16,7 @@ from mpc_checks import cheapest_feasible_nearby
 P = 8
 CFG = mpc.MPCConfig()
 CFG_TWO_STARTS = mpc.MPCConfig(cold_starts=2)
-CFG_ONE_PASS = mpc.MPCConfig(polish=False)
+CFG_POLISH = mpc.MPCConfig(polish=True)
 
 
 def _violation(prob, u):
@@ -158,7 +158,7 @@ WANDER_STEP = [[0.182101250, 0.045045376], [-0.116584361, 0.099277973],
 
 
 def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
-    """The second pass (``MPCConfig.polish``, the default) restarts such a capped
+    """The second pass (``MPCConfig(polish=True)``) restarts such a capped
     ``FEASIBLE`` first pass from its plan with ``u_f0`` boxed to the feasible interval: the
     returned plan is feasible (re-checked), within 1 % of IPOPT's cost and no worse than the
     first pass; ``stats.iterations`` counts both passes; ``solve_batch`` in lockstep and as
@@ -171,11 +171,11 @@ def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
     r = ReferenceSolver(pp, ep, len(hist), CFG).solve(prob)
     assert _violation(prob, r["u"]) <= 1e-4
 
-    first = mpc.solve(prob, CFG_ONE_PASS)
+    first = mpc.solve(prob, CFG)
     assert int(first.status) == mpc.FEASIBLE and int(first.stats.iterations) == CFG.max_iter
     assert float(first.stats.cost) > 1.05 * r["cost"]  # what the second pass is for
 
-    sol = mpc.solve(prob, CFG)
+    sol = mpc.solve(prob, CFG_POLISH)
     assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
     assert _violation(prob, sol.u) <= 1e-4
     assert abs(_violation(prob, sol.u) - float(sol.stats.max_violation)) < 1e-5
@@ -184,6 +184,6 @@ def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
     assert int(sol.stats.iterations) > int(first.stats.iterations)
 
     for lanes in (None, 1):
-        sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=lanes)
+        sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG_POLISH, lanes=lanes)
         assert _violation(prob, sols.u[1]) <= 1e-4
         np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-4)

@@ -398,7 +398,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
 
 
 def test_polish_never_worse_than_the_first_pass(nets):
-    """``MPCConfig.polish`` (the default) against ``polish=False`` on random problems
+    """``MPCConfig(polish=True)`` against the default (no second pass) on random problems
     with a cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``:
     where the first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
     returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and

@@ -74,10 +74,11 @@ class MPCConfig:
         (scanned, its ends bisected to within 0.5 micrometre), up to ``max_iter`` more steps,
         and keep the better plan (feasible first, then the lower objective), so it never
         returns a worse plan than the first pass. Hard pedestrian constraints only.
-        ``stats.iterations`` counts both passes. On by default; it costs about 60 % more
-        compile time (one more traced solve), no measurable run time where it does not
-        trigger (3-6 % of random cold problems), and ``polish=False`` gives the one-pass
-        program.
+        ``stats.iterations`` counts both passes. Off by default for its compile time: about
+        60 % more per ``(config, P)`` (one more traced solve; the test suite took 28 instead
+        of 19 minutes with it on); its run time is not measurable where it does not
+        trigger (3-6 % of random cold problems). Turn it on where plan quality at the cap
+        matters more than a first call's compile time.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 
@@ -101,7 +102,7 @@ class MPCConfig:
     grid_points: int = 16
     infeasible_patience: int = 6
     cold_starts: int = 1
-    polish: bool = True
+    polish: bool = False
     verbose: bool = False
 
     def __post_init__(self):

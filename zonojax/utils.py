@@ -6,7 +6,8 @@ its own — about 1 700 for one ESN-MPC ``solve`` at P = 30, 2 100 with
 ``vm.max_map_count`` maps (65 530 by default). A process that compiles some 35 distinct solver
 programs (other configs, crowd capacities, batch sizes, ``jax.grad``/``jax.jvp`` of them) and
 keeps them all reaches the cap, and the next compilation aborts the process with
-``LLVM ERROR: Unable to allocate section memory`` (``Fatal Python error: Aborted``). Dropping JAX's caches (``jax.clear_caches``) frees those maps; programs still needed are
+``LLVM ERROR: Unable to allocate section memory``
+(``Fatal Python error: Aborted``). Dropping JAX's caches (``jax.clear_caches``) frees those maps; programs still needed are
 compiled again on their next call. See docs/troubleshooting.md.
 """
 
@@ -51,8 +52,9 @@ def release_compiled_programs_if_near_map_limit(fraction: float = 0.8) -> bool:
     ``fraction`` of ``vm.max_map_count`` memory maps; return whether it did.
 
     Cheap enough to call between jobs of a sweep or after every test: counting the maps
-    takes about 0.8 ms per thousand (32 ms at 40 000 on the 2-core CPU). A no-op where the OS reports neither
-    number. Programs in use are compiled again on their next call; nothing else changes.
+    takes about 0.8 ms per thousand (32 ms at 40 000 on the 2-core CPU). A no-op where the
+    OS reports neither number. Programs in use are compiled again on their next call;
+    nothing else changes.
     """
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction must lie in (0, 1], got {fraction!r}")

@@ -6,8 +6,8 @@ its own — about 1 700 for one ESN-MPC ``solve`` at P = 30, 2 100 with
 ``vm.max_map_count`` maps (65 530 by default). A process that compiles some 35 distinct solver
 programs (other configs, crowd capacities, batch sizes, ``jax.grad``/``jax.jvp`` of them) and
 keeps them all reaches the cap, and the next compilation aborts the process with
-``LLVM ERROR: Unable to allocate section memory``
-(``Fatal Python error: Aborted``). Dropping JAX's caches (``jax.clear_caches``) frees those maps; programs still needed are
+``LLVM ERROR: Unable to allocate section memory`` (``Fatal Python error: Aborted``).
+Dropping JAX's caches (``jax.clear_caches``) frees those maps; programs still needed are
 compiled again on their next call. See docs/troubleshooting.md.
 """
 

@@ -286,7 +286,7 @@ def main():
     ap.add_argument("--polish", action=argparse.BooleanOptionalAction,
                     default=mpc.MPCConfig().polish,
                     help="MPCConfig.polish, the second pass after a capped FEASIBLE end "
-                         "(default: the config's, off)")
+                         "(default: the config's)")
     ap.add_argument("--max-iter", type=int, default=None,
                     help="MPCConfig.max_iter (default: the config's)")
     ap.add_argument("--json", default=None)

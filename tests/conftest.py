@@ -1,4 +1,4 @@
-"""Suite-wide fixtures.
+"""Suite-wide set-up.
 
 Each XLA CPU executable a process holds keeps its code in memory maps of its own (about 1 700
 for one ESN-MPC solve, see docs/troubleshooting.md), and Linux caps a process at
@@ -7,11 +7,47 @@ keeps every program it compiled, so without a release it reaches the cap after s
 programs and the next compilation aborts the worker ("LLVM ERROR: Unable to allocate section
 memory"). After each test, drop JAX's compiled programs once the worker holds more than 60 %
 of the cap; tests then recompile what they need, nothing else changes.
+
+Compiling is most of the suite's time (tracing, lowering and XLA compiling took 2 080 of the
+2 860 s the in-process tests ran, measured with ``jax.monitoring``), and some programs are
+compiled more than once: by both xdist workers, again after a release, and in the notebooks'
+kernels (tests share notebook settings on purpose, see ``test_sensitivity.py``). The session
+therefore shares one persistent XLA compilation cache: a fresh temporary folder, removed at
+the end, so every run still compiles every program at least once. Set
+``JAX_COMPILATION_CACHE_DIR`` to use a folder of your own instead (kept), or
+``ZONOJAX_TEST_COMPILE_CACHE=0`` to compile without one.
 """
 
+import os
+import shutil
+import tempfile
+
+import jax
 import pytest
 
 from zonojax.utils import release_compiled_programs_if_near_map_limit
+
+_CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput"):  # an xdist worker: inherits the controller's folder
+        return
+    if os.environ.get("ZONOJAX_TEST_COMPILE_CACHE", "1") == "0" or os.environ.get(_CACHE_ENV):
+        return
+    folder = tempfile.mkdtemp(prefix="zonojax-xla-cache-")
+    config._zonojax_compile_cache = folder
+    # the environment reaches the xdist workers and the notebook kernels; this process has
+    # imported jax already (it runs the tests without xdist), so it is told directly
+    os.environ[_CACHE_ENV] = folder
+    jax.config.update("jax_compilation_cache_dir", folder)
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_zonojax_compile_cache", None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+        os.environ.pop(_CACHE_ENV, None)
 
 
 @pytest.fixture(autouse=True)

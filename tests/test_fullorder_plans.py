@@ -29,13 +29,16 @@ def test_start_frame_rejects_bad_shape():
 def test_esn_mpc_plans_are_lip_trajectories_within_bounds():
     from zonojax.fullorder import esn_mpc_plans
 
-    plans, res = esn_mpc_plans(2, 6, pedestrians=5, v_max=0.6, progress=False)
-    assert plans.shape == (2, 7, 4)
+    # notebook 06's small settings (ZONOJAX_SMALL): one compilation for both through the
+    # suite's shared compilation cache
+    trials, steps = 1, 10
+    plans, res = esn_mpc_plans(trials, steps, pedestrians=15, v_max=0.6, progress=False)
+    assert plans.shape == (trials, steps + 1, 4)
     np.testing.assert_allclose(plans[:, 0], 0.0, atol=1e-6)
     params = lip.LIPParams(v_bounds=(-0.1, 0.6))
-    for i in range(2):  # each step is a LIP step of the recorded input
+    for i in range(trials):  # each step is a LIP step of the recorded input
         x = plans[i]
-        for t in range(6):
+        for t in range(steps):
             want = lip.step(params, jnp.asarray(x[t]), res.trajectory.u[i, t])
             np.testing.assert_allclose(x[t + 1], want, atol=1e-4)
     assert plans[..., 2].max() <= 0.6 + 0.02 + 1e-5 and plans[..., 2].min() >= -0.12 - 1e-5

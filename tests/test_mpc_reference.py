@@ -161,8 +161,8 @@ def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
     """The second pass (``MPCConfig(polish=True)``) restarts such a capped
     ``FEASIBLE`` first pass from its plan with ``u_f0`` boxed to the feasible interval: the
     returned plan is feasible (re-checked), within 1 % of IPOPT's cost and no worse than the
-    first pass; ``stats.iterations`` counts both passes; ``solve_batch`` in lockstep and as
-    a work queue returns the same plan."""
+    first pass; ``stats.iterations`` counts both passes; ``solve_batch`` in lockstep returns
+    the same plan (as a work queue: ``test_polish_never_worse_than_the_first_pass``)."""
     pp, ep = models.load_pretrained("ppn"), models.load_pretrained("esn")
     oldest, step = np.asarray(WANDER_OLDEST), np.asarray(WANDER_STEP)
     hist = oldest[:, None, :] + step[:, None, :] * np.arange(8)[None, :, None]
@@ -183,7 +183,6 @@ def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
     assert float(sol.stats.cost) <= float(first.stats.cost)
     assert int(sol.stats.iterations) > int(first.stats.iterations)
 
-    for lanes in (None, 1):
-        sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG_POLISH, lanes=lanes)
-        assert _violation(prob, sols.u[1]) <= 1e-4
-        np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-4)
+    sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG_POLISH)
+    assert _violation(prob, sols.u[1]) <= 1e-4
+    np.testing.assert_allclose(sols.stats.cost[1], sol.stats.cost, rtol=1e-4)

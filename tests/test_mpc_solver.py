@@ -402,10 +402,13 @@ def test_polish_never_worse_than_the_first_pass(nets):
     with a cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``:
     where the first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
     returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
-    ``stats.iterations`` counts both passes. ``solve_batch``, in lockstep and as a work
-    queue, returns each problem's single-solve status and cost (to 2e-3: its batched
-    float32 kernels reassociate sums, which moves a capped problem's path a little; see
-    ``test_work_queue_matches_vmap`` for the float64 comparison)."""
+    ``stats.iterations`` counts both passes. ``solve_batch`` as a work queue returns each
+    problem's single-solve status and cost (to 2e-3: its batched float32 kernels
+    reassociate sums, which moves a capped problem's path a little; see
+    ``test_work_queue_matches_vmap`` for the float64 comparison). The lockstep batch runs
+    the same second pass (``_polish_batch``) after a vmapped first pass:
+    ``test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval`` covers it, so
+    each batched compilation (~45 s here) is done once in the suite."""
     pp, ep = nets
     rng = np.random.default_rng(31)
     probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
@@ -427,8 +430,7 @@ def test_polish_never_worse_than_the_first_pass(nets):
     assert polished >= 3
     batch = mpc.stack_problems(probs)
     singles = [mpc.solve(p, cfg) for p in probs]
-    for lanes in (None, 3):
-        got = mpc.solve_batch(batch, cfg, lanes=lanes)
-        np.testing.assert_array_equal(np.asarray(got.status), [int(s.status) for s in singles])
-        np.testing.assert_allclose(np.asarray(got.stats.cost),
-                                   [float(s.stats.cost) for s in singles], rtol=2e-3)
+    got = mpc.solve_batch(batch, cfg, lanes=3)
+    np.testing.assert_array_equal(np.asarray(got.status), [int(s.status) for s in singles])
+    np.testing.assert_allclose(np.asarray(got.stats.cost),
+                               [float(s.stats.cost) for s in singles], rtol=2e-3)

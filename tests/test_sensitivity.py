@@ -13,10 +13,12 @@ from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
 
-# A larger iteration cap than the default's 30: finite differences re-solve perturbed
-# problems, and one that stops at the cap off the converged branch (seen at goal - 1 cm)
-# differentiates nothing.
-CFG = mpc.MPCConfig(max_iter=60)
+# The paper's defaults, as in notebook 05 (which calls the same functions on the same problem:
+# with the suite's shared compilation cache whichever runs second reuses the other's
+# programs). Finite differences re-solve perturbed problems; every one of them must reach
+# the converged branch (a solve stopped at the cap differentiates nothing), which the
+# default cap of 50 iterations does here.
+CFG = mpc.MPCConfig()
 H = 1e-2  # finite-difference step (m, or relative scale for modules)
 
 

@@ -15,9 +15,9 @@ from zonojax.models import load_pretrained
 
 # The paper's defaults, as in notebook 05 (which calls the same functions on the same problem:
 # with the suite's shared compilation cache whichever runs second reuses the other's
-# programs). Finite differences re-solve perturbed problems; every one of them must reach
-# the converged branch (a solve stopped at the cap differentiates nothing), which the
-# default cap of 50 iterations does here.
+# programs). Finite differences re-solve perturbed problems, and one that stopped at the cap
+# off the converged branch would differentiate nothing; the default cap of 50 iterations
+# (the earlier 60 dated from a default of 30) passes every comparison below.
 CFG = mpc.MPCConfig()
 H = 1e-2  # finite-difference step (m, or relative scale for modules)
 

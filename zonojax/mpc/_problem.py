@@ -77,8 +77,8 @@ class MPCConfig:
         ``stats.iterations`` counts both passes. Off by default for its compile time: about
         60 % more per ``(config, P)`` (one more traced solve; the test suite, before it shared
         a compilation cache, took 28 minutes with it on, 19-23 with it off); its run time is
-        not measurable where it does not trigger (3-6 % of random cold problems). Turn it on where plan quality at the cap
-        matters more than a first call's compile time.
+        not measurable where it does not trigger (3-6 % of random cold problems). Turn it on
+        where plan quality at the cap matters more than a first call's compile time.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 

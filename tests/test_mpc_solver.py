@@ -400,8 +400,11 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
 def test_polish_never_worse_than_the_first_pass(nets):
     """``MPCConfig(polish=True)`` against the default (no second pass) on random problems
     with a cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``:
-    where the first pass is not ``FEASIBLE`` the plan is the same bit for bit; where it is, the
-    returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
+    where the first pass is not ``FEASIBLE`` the status and the iterations are the same and
+    the plan the same to float32 rounding (the polished program runs its first pass inside
+    the loop over passes, which XLA fuses differently; in float64 such plans agreed to 1e-8
+    and every status and iteration count matched on 80 problems); where it is, the returned
+    plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
     ``stats.iterations`` counts both passes. ``solve_batch`` as a work queue returns each
     problem's single-solve status and cost (to 2e-3: its batched float32 kernels
     reassociate sums, which moves a capped problem's path a little; see
@@ -419,8 +422,9 @@ def test_polish_never_worse_than_the_first_pass(nets):
     for prob in probs:
         first, sol = mpc.solve(prob, plain), mpc.solve(prob, cfg)
         if int(first.status) != mpc.FEASIBLE:
-            np.testing.assert_array_equal(np.asarray(sol.u), np.asarray(first.u))
+            np.testing.assert_allclose(np.asarray(sol.u), np.asarray(first.u), atol=1e-4)
             assert int(sol.status) == int(first.status)
+            assert int(sol.stats.iterations) == int(first.stats.iterations)
             continue
         polished += 1
         assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")

@@ -75,10 +75,12 @@ class MPCConfig:
         and keep the better plan (feasible first, then the lower objective), so it never
         returns a worse plan than the first pass. Hard pedestrian constraints only.
         ``stats.iterations`` counts both passes. Off by default for its compile time: about
-        60 % more per ``(config, P)`` (one more traced solve; the test suite, before it shared
-        a compilation cache, took 28 minutes with it on, 19-23 with it off); its run time is
-        not measurable where it does not trigger (3-6 % of random cold problems). Turn it on
-        where plan quality at the cap matters more than a first call's compile time.
+        30 % more for one ``solve`` (the passes share one compiled solver), a second batched
+        program (~45 s on the 2-core CPU) in ``solve_batch``; the test suite, before it
+        shared a compilation cache, took 28 minutes with it on, 19-23 with it off. Its run
+        time is not measurable where it does not trigger (3-6 % of random cold problems).
+        Turn it on where plan quality at the cap matters more than a first call's compile
+        time.
       verbose: print one line per iteration (``jax.debug.print``).
     """
 

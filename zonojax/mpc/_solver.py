@@ -280,10 +280,11 @@ class _State(NamedTuple):
 
 def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
                 polish: bool = True):
-    sol = _solve_starts(problem, config, warm_start)
     if polish and _polishes(config):
-        sol = _polished(problem, config, sol)
-    return sol
+        if warm_start is not None or config.cold_starts == 1:
+            return _two_pass_solve(problem, config, warm_start)
+        return _polished(problem, config, _solve_starts(problem, config, warm_start))
+    return _solve_starts(problem, config, warm_start)
 
 
 def _solve_starts(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
@@ -342,7 +343,8 @@ def _polished(problem: MPCProblem, config: MPCConfig, sol: Solution) -> Solution
     """The second pass (``MPCConfig.polish``) of one problem: where the first stopped at the
     cap with a feasible plan, solve again from that plan with ``u_f0`` boxed to the
     pedestrian-feasible interval it lies in, and keep the better. A ``lax.cond`` (under
-    ``vmap`` both branches run, the second pass iterating only where it is needed)."""
+    ``vmap`` both branches run, the second pass iterating only where it is needed); used
+    after two vmapped cold starts, one start takes :func:`_two_pass_solve`."""
     need = _needs_polish(sol)
 
     def run():
@@ -351,6 +353,52 @@ def _polished(problem: MPCProblem, config: MPCConfig, sol: Solution) -> Solution
         return _keep_better(sol, again, config)
 
     return jax.lax.cond(need, run, lambda: sol)
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _one_pass(problem: MPCProblem, config: MPCConfig, second, warm_start: WarmStart, active):
+    """One pass of :func:`_two_pass_solve` (``second``, traced: the second pass). A ``jit``
+    of its own so that the shape query and the loop body share one trace."""
+    return _solve_from(problem, config, warm_start, jnp.int32(0), polish=second, active=active)
+
+
+def _cold_warm_start(ctx: _Ctx, config: MPCConfig, problem: MPCProblem) -> WarmStart:
+    """Cold start number 0 as a warm start (zero multipliers): the same first iterate."""
+    n, p, dt = config.horizon, problem.max_pedestrians, ctx.x0.dtype
+    zeros = Multipliers(jnp.zeros((n, 2), dt), jnp.zeros((n, config.n_rows_ego), dt),
+                        jnp.zeros((p, n), dt))
+    return WarmStart(_cold_start(ctx, config), zeros)
+
+
+def _two_pass_solve(problem: MPCProblem, config: MPCConfig,
+                    warm_start: WarmStart | None) -> Solution:
+    """``MPCConfig.polish`` for one start: the first pass, then (where it stopped at the cap
+    with a feasible plan) the second, as the two iterations of one loop, so that the solver
+    is compiled once, not twice (the same passes as :func:`_polished`; a second copy of the
+    solver cost about 4 of 16 s of tracing and compiling, 2026-12-18). Under ``vmap`` the
+    loop runs while any problem needs its next pass; the others wait at their result."""
+    first = warm_start
+    if first is None:
+        first = _cold_warm_start(_context(problem, config), config, problem)
+    first = jax.tree_util.tree_map(lambda a: jnp.asarray(a, problem.x0.dtype), first)
+    out = jax.eval_shape(_one_pass, problem, config, jnp.bool_(False), first, jnp.bool_(True))
+    sols = jax.tree_util.tree_map(lambda a: jnp.zeros((2,) + a.shape, a.dtype), out)
+
+    def go_on(carry):
+        k, _, need, _ = carry
+        return (k < 2) & need
+
+    def next_pass(carry):
+        k, ws, need, sols = carry
+        sol = _one_pass(problem, config, k == 1, ws, need)
+        sols = jax.tree_util.tree_map(lambda all_, one: all_.at[k].set(one), sols, sol)
+        return k + 1, _polish_start(sol), _needs_polish(sol), sols
+
+    k, _, _, sols = jax.lax.while_loop(go_on, next_pass,
+                                       (jnp.int32(0), first, jnp.bool_(True), sols))
+    first_sol = jax.tree_util.tree_map(lambda a: a[0], sols)
+    both = _keep_better(first_sol, jax.tree_util.tree_map(lambda a: a[1], sols), config)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(k == 2, a, b), both, first_sol)
 
 
 class _Setup(NamedTuple):
@@ -378,8 +426,8 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     """One solve; without a warm start from cold start number ``start`` (0: keep the
     speed and turn towards the goal, 1: all inputs zero). ``scan``: the first-foot grid
     scan if already done for every start (its ``v_first[start]`` is this start's).
-    ``polish``: the second pass (see :func:`_start`); ``active`` (bool, traced): ``False``
-    concludes at the starting point without iterating."""
+    ``polish``: the second pass (see :func:`_start`; a bool, or traced); ``active`` (bool,
+    traced): ``False`` concludes at the starting point without iterating."""
     setup, st0 = _start(problem, config, warm_start, start, scan, polish)
     if active is not None:
         st0 = st0._replace(done=~active)
@@ -391,10 +439,10 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
 def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None, start,
            scan: _FootScan | None = None, polish: bool = False) -> tuple[_Setup, _State]:
     """The setup and the first iterate of one solve (see :func:`_solve_from`). ``polish``
-    (the second pass): scan ``u_f0`` even where the start is feasible and move the ends of
-    its box from the nearest infeasible values scanned to within 0.5 micrometre of the
-    feasible interval's ends by bisection (:func:`_tightened`), so that the pedestrian rows
-    hold inside it."""
+    (the second pass; a bool, or traced, then both set-ups are compiled): scan ``u_f0``
+    even where the start is feasible and move the ends of its box from the nearest
+    infeasible values scanned to within 0.5 micrometre of the feasible interval's ends by
+    bisection (:func:`_tightened`), so that the pedestrian rows hold inside it."""
     dt = problem.x0.dtype
     ctx = _context(problem, config)
     lb, ub = _input_bounds(ctx, config)
@@ -424,8 +472,11 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         # INFEASIBLE.
         if scan is None:
             scan = _guarded_scan(ctx, config, lb[0], ub[0], w0[0], force=polish)
-            if polish:
+            if polish is True:
                 scan = _tightened(ctx, config, scan)
+            elif polish is not False:  # traced (see _two_pass_solve)
+                scan = jax.lax.cond(polish, lambda s: _tightened(ctx, config, s),
+                                    lambda s: s, scan)
             start = 0
         some = ctx.mask.sum() > 0
         u_star = scan.u_star
@@ -776,8 +827,8 @@ def _guarded_scan(ctx, config, lo, hi, firsts, force: bool = False) -> _FootScan
     """The scan for the starts whose ``u_f0`` are ``firsts (S,)`` (or a scalar, one start):
     skipped (a ``lax.cond``) when each of them already satisfies every pedestrian
     constraint, since the grid would then change nothing (every start keeps its ``u_f0``
-    and its whole box); under ``vmap`` both branches run. ``force``: skipped only when no
-    pedestrian is observed (the second pass, which wants the box)."""
+    and its whole box); under ``vmap`` both branches run. ``force`` (a bool, or traced):
+    skipped only when no pedestrian is observed (the second pass, which wants the box)."""
     firsts = jnp.reshape(firsts, (-1,))
     v0 = _foot_violation(ctx, config, firsts)
 
@@ -789,11 +840,12 @@ def _guarded_scan(ctx, config, lo, hi, firsts, force: bool = False) -> _FootScan
                          firsts, lo * full, hi * full)
 
     def scan():  # the second pass starts feasible: no refinement needed
-        return _scan_first_foot(ctx, config, lo, hi, firsts, v0, refine=not force)
+        refine = (not force) if isinstance(force, bool) else ~force
+        return _scan_first_foot(ctx, config, lo, hi, firsts, v0, refine=refine)
 
     skip = jnp.all(v0 <= config.tol_feas)
-    if force:
-        skip = skip & (ctx.mask.sum() == 0)
+    if force is not False:  # True, or traced
+        skip = skip & ((ctx.mask.sum() == 0) | ~jnp.asarray(force))
     return jax.lax.cond(skip, keep, scan)
 
 
@@ -829,15 +881,15 @@ def _tightened(ctx, config, scan: _FootScan) -> _FootScan:
 
 def _scan_first_foot(ctx, config, lo, hi, firsts, v_first, refine: bool = True) -> _FootScan:
     """The grid scan for the starts' ``u_f0`` ``firsts (S,)`` of violation ``v_first``
-    (``refine=False``: never refined, for starts known to be feasible)."""
+    (``refine`` false, a bool or traced: never refined, for starts known to be feasible)."""
     grid = _grid_values(config, lo, hi, ctx.x0.dtype)
     gviol = _foot_violation(ctx, config, grid)
     # refined only when the grid found no feasible value (a lax.cond: skipped when this
     # runs unbatched, as in a single solve or once for all cold starts; under vmap, e.g.
     # solve_batch, both branches run)
-    if refine:
+    if refine is not False:  # True, or traced
         u_star, v_star, tried, v_tried = jax.lax.cond(
-            jnp.min(gviol) > config.tol_feas,
+            (jnp.min(gviol) > config.tol_feas) & refine,
             lambda: _least_violating_foot(ctx, config, lo, hi, grid, gviol),
             lambda: _unrefined(config, grid, gviol))
     else:

@@ -74,13 +74,14 @@ class MPCConfig:
         (scanned, its ends bisected to within 0.5 micrometre), up to ``max_iter`` more steps,
         and keep the better plan (feasible first, then the lower objective), so it never
         returns a worse plan than the first pass. Hard pedestrian constraints only.
-        ``stats.iterations`` counts both passes. Off by default for its compile time: about
-        30 % more for one ``solve`` (the passes share one compiled solver), a second batched
-        program (~45 s on the 2-core CPU) in ``solve_batch``; the test suite, before it
-        shared a compilation cache, took 28 minutes with it on, 19-23 with it off. Its run
-        time is not measurable where it does not trigger (3-6 % of random cold problems).
-        Turn it on where plan quality at the cap matters more than a first call's compile
-        time.
+        ``stats.iterations`` counts both passes. Off by default for its compile time: a
+        first ``solve`` takes ~17 % longer (12 vs 10 s at P = 30 on the 2-core CPU; the
+        passes share one compiled solver), ``solve_batch`` compiles a second batched
+        program (~45 s); the test suite, before it shared a compilation cache, took 28
+        minutes with it on, 19-23 with it off. Its run time is not measurable where it does
+        not trigger (3-6 % of random cold problems). Turn it on where plan quality at the
+        cap matters more than a first call's compile time (in a single solve it costs
+        little).
       verbose: print one line per iteration (``jax.debug.print``).
     """
 

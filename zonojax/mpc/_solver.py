@@ -375,7 +375,7 @@ def _two_pass_solve(problem: MPCProblem, config: MPCConfig,
     """``MPCConfig.polish`` for one start: the first pass, then (where it stopped at the cap
     with a feasible plan) the second, as the two iterations of one loop, so that the solver
     is compiled once, not twice (the same passes as :func:`_polished`; a second copy of the
-    solver cost about 4 of 16 s of tracing and compiling, 2026-12-18). Under ``vmap`` the
+    solver cost about 4 s of a 16 s first call at P = 30, 2026-12-18). Under ``vmap`` the
     loop runs while any problem needs its next pass; the others wait at their result."""
     first = warm_start
     if first is None:

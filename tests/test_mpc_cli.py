@@ -26,6 +26,7 @@ def _good():
     (lambda d: d["robot"].__setitem__("v", "fast"), "robot.v"),
     (lambda d: d["pedestrians"][0].__setitem__(2, [1.0, True]), "pedestrians[0][2][1]"),
     (lambda d: d["options"].__setitem__("colour", 1), "colour"),
+    (lambda d: d["options"].__setitem__("polish", "yes"), "options.polish"),
 ])
 def test_bad_scenarios_name_the_field(mutate, field):
     d = _good()

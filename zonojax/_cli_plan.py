@@ -10,8 +10,9 @@ Scenario schema (metres, radians, global frame)::
         "max_pedestrians": 32,           # padded crowd size (fixed -> no recompilation)
         "networks": "pretrained" | "demo",   # default: pretrained if shipped, else demo
         "holdout": "univ",
-        "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 50
-      }
+        "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 50,
+        "polish": true                   # MPCConfig.polish; on here (one solve: ~2 s more
+      }                                  # compile), off in the library's default
     }
 
 Output JSON: ``status`` (string), ``u`` (N x 2), ``x`` ((N+1) x 4), ``ego_zonotopes`` and
@@ -27,7 +28,7 @@ import math
 from importlib import resources
 
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
-                "sensing_radius", "max_iter"}
+                "sensing_radius", "max_iter", "polish"}
 
 
 def register(sub) -> None:
@@ -88,6 +89,9 @@ def parse_scenario(data) -> dict:
     if unknown:
         raise ValueError(f"unknown scenario option(s) {sorted(unknown)}; known: "
                          f"{sorted(_OPTION_KEYS)}")
+    if not isinstance(options.get("polish", True), bool):
+        raise ValueError("scenario field 'options.polish' must be true or false, got "
+                         f"{options['polish']!r}")
     return {"x0": x0, "goal": goal, "pedestrians": hist, "options": options}
 
 
@@ -131,6 +135,7 @@ def plan(scenario: dict) -> dict:
             cfg_kw[key] = None if opts[key] is None else _num(opts[key], f"options.{key}")
     if "max_iter" in opts:
         cfg_kw["max_iter"] = int(_num(opts["max_iter"], "options.max_iter"))
+    cfg_kw["polish"] = opts.get("polish", True)
     config = mpc.MPCConfig(**cfg_kw)
     ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"))
     hist = np.asarray(scenario["pedestrians"], float).reshape(n, 8, 2)

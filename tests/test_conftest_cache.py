@@ -53,7 +53,6 @@ def test_fresh_cache_folder_reaches_the_tests_and_is_removed(tmp_path):
     assert not os.path.exists(seen["env"])
 
 
-@pytest.mark.slow
 def test_xdist_workers_inherit_the_controllers_folder(tmp_path):
     pytest.importorskip("xdist")
     seen = _inner_session(tmp_path, args=("-n", "1"))

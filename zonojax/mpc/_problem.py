@@ -77,11 +77,11 @@ class MPCConfig:
         ``stats.iterations`` counts both passes. Off by default for its compile time: a
         first ``solve`` takes ~17 % longer (12 vs 10 s at P = 30 on the 2-core CPU; the
         passes share one compiled solver), ``solve_batch`` compiles a second batched
-        program (~45 s); the test suite, before it shared a compilation cache, took 28
-        minutes with it on, 19-23 with it off. Its run time is not measurable where it does
-        not trigger (3-6 % of random cold problems). Turn it on where plan quality at the
-        cap matters more than a first call's compile time (in a single solve it costs
-        little).
+        program (a first call for 64 problems: 33-38 s vs 17 s); the test suite, before it
+        shared a compilation cache, took 28 minutes with it on, 19-23 with it off. Its run
+        time is not measurable where it does not trigger (3-6 % of random cold problems).
+        Turn it on where plan quality at the cap matters more than a first call's compile
+        time (in a single solve it costs little).
       verbose: print one line per iteration (``jax.debug.print``).
     """
 

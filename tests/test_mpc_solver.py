@@ -403,9 +403,9 @@ def test_polish_never_worse_than_the_first_pass(nets):
     where the first pass is not ``FEASIBLE`` the status and the iterations are the same and
     the plan the same to float32 rounding (the polished program runs its first pass inside
     the loop over passes, which XLA fuses differently; in float64 such plans agreed to 1e-8
-    and every status and iteration count matched on 80 problems); where it is, the returned
-    plan is feasible (re-checked with ``zonojax.zonotope``), costs no more and
-    ``stats.iterations`` counts both passes. ``solve_batch`` as a work queue returns each
+    and every status and iteration count matched on 40 problems, cold and warm); where it
+    is, the returned plan is feasible (re-checked with ``zonojax.zonotope``), costs no more
+    and ``stats.iterations`` counts both passes. ``solve_batch`` as a work queue returns each
     problem's single-solve status and cost (to 2e-3: its batched float32 kernels
     reassociate sums, which moves a capped problem's path a little; see
     ``test_work_queue_matches_vmap`` for the float64 comparison). The lockstep batch runs

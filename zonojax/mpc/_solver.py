@@ -64,6 +64,7 @@ from zonojax.mpc._problem import (
     Stats,
     WarmStart,
     problem_batch_axes,
+    zero_multipliers,
 )
 from zonojax.zonotope import Zonotope
 
@@ -362,14 +363,6 @@ def _one_pass(problem: MPCProblem, config: MPCConfig, second, warm_start: WarmSt
     return _solve_from(problem, config, warm_start, jnp.int32(0), polish=second, active=active)
 
 
-def _cold_warm_start(ctx: _Ctx, config: MPCConfig, problem: MPCProblem) -> WarmStart:
-    """Cold start number 0 as a warm start (zero multipliers): the same first iterate."""
-    n, p, dt = config.horizon, problem.max_pedestrians, ctx.x0.dtype
-    zeros = Multipliers(jnp.zeros((n, 2), dt), jnp.zeros((n, config.n_rows_ego), dt),
-                        jnp.zeros((p, n), dt))
-    return WarmStart(_cold_start(ctx, config), zeros)
-
-
 def _two_pass_solve(problem: MPCProblem, config: MPCConfig,
                     warm_start: WarmStart | None) -> Solution:
     """``MPCConfig.polish`` for one start: the first pass, then (where it stopped at the cap
@@ -377,28 +370,31 @@ def _two_pass_solve(problem: MPCProblem, config: MPCConfig,
     is compiled once, not twice (the same passes as :func:`_polished`; a second copy of the
     solver cost about 4 s of a 16 s first call at P = 30, 2026-12-18). Under ``vmap`` the
     loop runs while any problem needs its next pass; the others wait at their result."""
-    first = warm_start
-    if first is None:
-        first = _cold_warm_start(_context(problem, config), config, problem)
-    first = jax.tree_util.tree_map(lambda a: jnp.asarray(a, problem.x0.dtype), first)
-    out = jax.eval_shape(_one_pass, problem, config, jnp.bool_(False), first, jnp.bool_(True))
+    if warm_start is None:  # cold start 0 is this warm start's first iterate
+        warm_start = WarmStart(_cold_start(_context(problem, config), config),
+                               zero_multipliers(problem, config))
+    warm_start = jax.tree_util.tree_map(lambda a: jnp.asarray(a, problem.x0.dtype), warm_start)
+    out = jax.eval_shape(_one_pass, problem, config, jnp.bool_(False), warm_start,
+                         jnp.bool_(True))
     sols = jax.tree_util.tree_map(lambda a: jnp.zeros((2,) + a.shape, a.dtype), out)
 
-    def go_on(carry):
-        k, _, need, _ = carry
-        return (k < 2) & need
+    def first_of(sols):
+        return jax.tree_util.tree_map(lambda a: a[0], sols)
+
+    def go_on(carry):  # the first pass, then the second where the first needs it
+        k, sols = carry
+        return (k == 0) | ((k == 1) & _needs_polish(first_of(sols)))
 
     def next_pass(carry):
-        k, ws, need, sols = carry
-        sol = _one_pass(problem, config, k == 1, ws, need)
-        sols = jax.tree_util.tree_map(lambda all_, one: all_.at[k].set(one), sols, sol)
-        return k + 1, _polish_start(sol), _needs_polish(sol), sols
+        k, sols = carry
+        ws = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 0, a, b), warm_start,
+                                    _polish_start(first_of(sols)))
+        sol = _one_pass(problem, config, k == 1, ws, go_on(carry))
+        return k + 1, jax.tree_util.tree_map(lambda all_, one: all_.at[k].set(one), sols, sol)
 
-    k, _, _, sols = jax.lax.while_loop(go_on, next_pass,
-                                       (jnp.int32(0), first, jnp.bool_(True), sols))
-    first_sol = jax.tree_util.tree_map(lambda a: a[0], sols)
-    both = _keep_better(first_sol, jax.tree_util.tree_map(lambda a: a[1], sols), config)
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(k == 2, a, b), both, first_sol)
+    k, sols = jax.lax.while_loop(go_on, next_pass, (jnp.int32(0), sols))
+    both = _keep_better(first_of(sols), jax.tree_util.tree_map(lambda a: a[1], sols), config)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(k == 2, a, b), both, first_of(sols))
 
 
 class _Setup(NamedTuple):

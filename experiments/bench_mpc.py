@@ -5,6 +5,7 @@
     python experiments/bench_mpc.py --gpu --sizes 1024 4096 16384   # batched throughput only
     python experiments/bench_mpc.py --gpu --sizes 16384 --lanes 2048 4096   # + work queue
     python experiments/bench_mpc.py --nan-check 10000     # randomized edge cases, no NaN
+    python experiments/bench_mpc.py --nan-check 10000 --nan-via vmap --polish   # jax.vmap(solve)
     python experiments/bench_mpc.py --cold-starts 2       # the two-start configuration
     python experiments/bench_mpc.py --polish              # with the second pass
 
@@ -251,16 +252,20 @@ def nan_check(args, pp, ep, cfg, out):
     chunk = min(args.chunk, args.nan_check)
     bad = counts = 0
     status = np.zeros(4, int)
+    # "batch": solve_batch (its own second-pass queue); "vmap": jax.vmap of the single
+    # solve, the path a user's own vmap takes (with --polish, the one-loop two-pass solve)
+    vmapped = jax.jit(jax.vmap(lambda p: mpc.solve(p, cfg), in_axes=(mpc.problem_batch_axes(),)))
+    solve_all = mpc.solve_batch if args.nan_via == "batch" else lambda ps, _cfg: vmapped(ps)
     for start in range(0, args.nan_check, chunk):
         probs = [scenario(rng, pp, ep, int(rng.integers(0, 31)), edge=True)
                  for _ in range(chunk)]
-        sols = jax.block_until_ready(mpc.solve_batch(mpc.stack_problems(probs), cfg))
+        sols = jax.block_until_ready(solve_all(mpc.stack_problems(probs), cfg))
         u = np.asarray(sols.u)
         bad += int(np.sum(~np.all(np.isfinite(u), axis=(1, 2))))
         counts += chunk
         status += np.bincount(np.asarray(sols.status), minlength=4)[:4]
         print(f"nan-check {counts}/{args.nan_check}: non-finite plans {bad}", flush=True)
-    out["nan_check"] = {"scenarios": counts, "non_finite_plans": bad,
+    out["nan_check"] = {"scenarios": counts, "non_finite_plans": bad, "via": args.nan_via,
                         "status_counts": dict(zip(mpc.STATUS_NAMES.values(), status.tolist()))}
 
 
@@ -279,6 +284,8 @@ def main():
                     help="idle time (s) before each 'after pause' solve")
     ap.add_argument("--nan-check", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=500)
+    ap.add_argument("--nan-via", choices=("batch", "vmap"), default="batch",
+                    help="NaN check through solve_batch (default) or jax.vmap(solve)")
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cold-starts", type=int, default=1,

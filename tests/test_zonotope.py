@@ -302,3 +302,84 @@ def test_batched_broadcasting_jit_vmap_and_no_recompile():
 def test_wrong_dimension_is_rejected():
     with pytest.raises(ValueError, match="2-D"):
         zt.margin(zt.Zonotope(jnp.zeros(3), jnp.zeros((3, 2))), jnp.zeros(3))
+
+
+_BOX = zt.Zonotope(jnp.zeros(2), jnp.eye(2))
+
+
+@pytest.mark.parametrize("shape", [(1,), (3,), (4, 3), ()])
+def test_points_must_be_2d(shape):
+    pt = jnp.zeros(shape)
+    with pytest.raises(ValueError, match=r"p must have shape \(\.\.\., 2\)"):
+        zt.margin(_BOX, pt)
+    with pytest.raises(ValueError, match=r"p must have shape \(\.\.\., 2\)"):
+        zt.contains(_BOX, pt)
+    with pytest.raises(ValueError, match=r"offset must have shape \(\.\.\., 2\)"):
+        zt.translate(_BOX, pt)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 3), (2,), (2, 3)])
+def test_linear_map_matrix_must_be_2x2(shape):
+    with pytest.raises(ValueError, match=r"matrix must have shape \(\.\.\., 2, 2\)"):
+        zt.linear_map(jnp.ones(shape), _BOX)
+
+
+def test_list_fields_give_clear_type_error():
+    z = zt.Zonotope(center=[0.0, 0.0], generators=[[1.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(TypeError, match=r"Zonotope.center must be an array.*jnp.asarray"):
+        zt.margin(z, jnp.zeros(2))
+    # numpy fields are arrays and keep working
+    z = zt.Zonotope(np.zeros(2), np.eye(2))
+    assert float(zt.margin(z, jnp.zeros(2))) == pytest.approx(-1.0)
+
+
+@pytest.mark.parametrize("c_shape,g_shape", [((2,), (2,)), ((), (2, 1)), ((2,), ())])
+def test_missing_axes_give_clear_value_error(c_shape, g_shape):
+    z = zt.Zonotope(jnp.zeros(c_shape), jnp.zeros(g_shape))
+    with pytest.raises(ValueError, match=r"generators of shape \(\.\.\., 2, n_g\)"):
+        zt.area(z)
+
+
+def test_zonotope_pytree_accepts_placeholder_leaves():
+    # tree_unflatten with non-array leaves, tree.map to shapes, eval_shape and scan
+    tdef = jax.tree_util.tree_structure(_BOX)
+    assert jax.tree_util.tree_unflatten(tdef, [object(), None]).generators is None
+    assert jax.tree.map(jnp.shape, _BOX).center == (2,)
+    out = jax.eval_shape(lambda z: zt.margin(z, jnp.zeros(2)), _BOX)
+    assert out.shape == ()
+    _, ms = jax.lax.scan(lambda z, _: (zt.translate(z, jnp.ones(2)), zt.margin(z, jnp.zeros(2))),
+                         _BOX, None, length=3)
+    np.testing.assert_allclose(ms, [-1.0, 0.0, 1.0], atol=1e-6)
+
+
+def test_zero_generators_is_a_point():
+    c = jnp.array([1.0, 2.0])
+    pt = zt.Zonotope(c, jnp.zeros((2, 0)))
+    same = zt.Zonotope(c, jnp.zeros((2, 1)))  # the same set, one zero-length generator
+    ps = jnp.array([[1.0, 2.0], [4.0, -2.0], [1.5, 2.0]])
+    m = jax.jit(zt.margin)(pt, ps)
+    np.testing.assert_allclose(m, [0.0, 4.0, 0.5], atol=1e-6)  # ||p - c||_inf
+    np.testing.assert_allclose(m, zt.margin(same, ps), atol=1e-7)
+    assert [bool(x) for x in zt.contains(pt, ps)] == [True, False, False]
+    a, b = zt.halfspaces(pt)
+    assert a.shape == (4, 2) and b.shape == (4,)
+    v = zt.vertices(pt)
+    assert v.shape == (2, 2)  # documented (2 max(n_g, 1), 2)
+    np.testing.assert_allclose(v, [c, c])
+    gr = jax.grad(lambda c, p: zt.margin(zt.Zonotope(c, jnp.zeros((2, 0))), p),
+                  argnums=(0, 1))(c, ps[1])
+    for x in gr:
+        assert np.all(np.isfinite(np.asarray(x)))
+    batch = zt.Zonotope(jnp.zeros((3, 2)), jnp.zeros((3, 2, 0)))
+    assert jax.vmap(zt.margin)(batch, ps).shape == (3,)
+    assert zt.vertices(batch).shape == (3, 2, 2)
+
+
+@pytest.mark.parametrize("bad", [2.5, 3.0, "3", None, True])
+def test_reduce_order_rejects_non_int_order(bad):
+    with pytest.raises(TypeError, match="n_keep must be a static int >= 2"):
+        zt.reduce_order(_BOX, bad)
+
+
+def test_reduce_order_accepts_numpy_int():
+    assert zt.reduce_order(_BOX, np.int64(3)).generators.shape == (2, 3)

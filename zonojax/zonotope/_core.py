@@ -10,6 +10,8 @@ caller uses (metres everywhere in zonojax).
 
 from __future__ import annotations
 
+import operator
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -43,11 +45,31 @@ class Zonotope:
 
 
 def _check(z: Zonotope) -> None:
+    """Static-shape validation of ``z`` (called by every function, never on values)."""
+    for name, leaf in (("center", z.center), ("generators", z.generators)):
+        if not hasattr(leaf, "shape") or not hasattr(leaf, "ndim"):
+            raise TypeError(
+                f"Zonotope.{name} must be an array (jax or numpy), got "
+                f"{type(leaf).__name__}; build it with jnp.asarray(...)"
+            )
+    if z.center.ndim < 1 or z.generators.ndim < 2:
+        raise ValueError(
+            "Zonotope needs center of shape (..., 2) and generators of shape "
+            f"(..., 2, n_g) (one generator per column), got center {z.center.shape} and "
+            f"generators {z.generators.shape}"
+        )
     if z.center.shape[-1] != 2 or z.generators.shape[-2] != 2:
         raise ValueError(
             "zonojax.zonotope works in 2-D: expected center (..., 2) and generators "
             f"(..., 2, n_g), got {z.center.shape} and {z.generators.shape}"
         )
+
+
+def _check_point(fn: str, name: str, p) -> None:
+    """``p`` must be ``(..., 2)`` (static shape only; lists and tracers are fine)."""
+    shape = jnp.shape(p)
+    if len(shape) < 1 or shape[-1] != 2:
+        raise ValueError(f"{fn}: {name} must have shape (..., 2), got {shape}")
 
 
 def _broadcast(z: Zonotope) -> Zonotope:
@@ -72,6 +94,9 @@ def minkowski_sum(a: Zonotope, b: Zonotope) -> Zonotope:
 def linear_map(matrix: jax.Array, z: Zonotope) -> Zonotope:
     """Image ``M Z = <M c, M G>`` under ``matrix: (..., 2, 2)``."""
     _check(z)
+    shape = jnp.shape(matrix)
+    if len(shape) < 2 or shape[-2:] != (2, 2):
+        raise ValueError(f"linear_map: matrix must have shape (..., 2, 2), got {shape}")
     return Zonotope(
         jnp.einsum("...ij,...j->...i", matrix, z.center),
         jnp.einsum("...ij,...jk->...ik", matrix, z.generators),
@@ -81,6 +106,7 @@ def linear_map(matrix: jax.Array, z: Zonotope) -> Zonotope:
 def translate(z: Zonotope, offset: jax.Array) -> Zonotope:
     """``Z + t`` for ``offset: (..., 2)``."""
     _check(z)
+    _check_point("translate", "offset", offset)
     return Zonotope(z.center + offset, z.generators)
 
 
@@ -107,11 +133,16 @@ def halfspaces(z: Zonotope) -> tuple[jax.Array, jax.Array]:
     longest generator (also redundant). ``b = A c + |A G| 1`` is the support function in each
     row's direction, so every row is a valid supporting line whatever its direction.
 
+    A zonotope with no generators (``n_g = 0``) is the point ``c``; it is handled as
+    ``<c, [0]>`` (one zero-length generator), so its rows are ``+-x`` and ``+-y``.
+
     Returns:
-      ``A: (..., 2 n_g + 2, 2)`` and ``b: (..., 2 n_g + 2)``.
+      ``A: (..., 2 m + 2, 2)`` and ``b: (..., 2 m + 2)`` with ``m = max(n_g, 1)``.
     """
     _check(z)
     z = _broadcast(z)
+    if z.n_generators == 0:
+        z = Zonotope(z.center, jnp.zeros(z.generators.shape[:-1] + (1,), z.generators.dtype))
     g = z.generators
     sq = jnp.sum(g * g, axis=-2)  # (..., n_g)
     longest = jnp.take_along_axis(g, jnp.argmax(sq, axis=-1)[..., None, None], axis=-1)
@@ -136,7 +167,8 @@ def margin(z: Zonotope, p: jax.Array) -> jax.Array:
     to the boundary of ``Z`` (the facets' lines are at unit-normal distance); it is zero on
     the boundary and positive outside, where it is a lower bound on the distance to ``Z``
     (the largest distance to a facet's supporting line), equal to it where the closest
-    point of ``Z`` lies inside a facet rather than at a vertex.
+    point of ``Z`` lies inside a facet rather than at a vertex. For a zonotope without
+    generators (the point ``c``) it is ``||p - c||_inf``: 0 at ``c``, positive elsewhere.
 
     Args:
       z: zonotopes with batch shape ``B1``.
@@ -144,12 +176,16 @@ def margin(z: Zonotope, p: jax.Array) -> jax.Array:
     Returns:
       ``(...)`` margins in the units of ``p``.
     """
+    _check(z)
+    _check_point("margin", "p", p)
     a, b = halfspaces(z)
     return jnp.max(jnp.einsum("...ij,...j->...i", a, p) - b, axis=-1)
 
 
 def contains(z: Zonotope, p: jax.Array, tol: float = 1e-9) -> jax.Array:
     """Whether ``p: (..., 2)`` lies in ``Z`` (within ``tol``); boolean ``(...)``."""
+    _check(z)
+    _check_point("contains", "p", p)
     return margin(z, p) <= tol
 
 
@@ -163,14 +199,18 @@ def intersects(a: Zonotope, b: Zonotope, tol: float = 1e-9) -> jax.Array:
 
 
 def vertices(z: Zonotope) -> jax.Array:
-    """Counter-clockwise polygon of ``Z``: ``(..., 2 n_g, 2)``.
+    """Counter-clockwise polygon of ``Z``: ``(..., 2 m, 2)`` with ``m = max(n_g, 1)``.
 
     Generators are flipped into the upper half-plane and sorted by angle; walking
     ``+2 g`` in that order from the lowest corner and then ``-2 g`` traces the boundary.
     Zero-length or parallel generators give repeated vertices (the polygon is the same).
+    A zonotope with no generators is the point ``c`` and is handled as ``<c, [0]>``
+    (one zero-length generator, as in :func:`halfspaces`): two vertices, both ``c``.
     """
     _check(z)
     z = _broadcast(z)
+    if z.n_generators == 0:
+        z = Zonotope(z.center, jnp.zeros(z.generators.shape[:-1] + (1,), z.generators.dtype))
     g = z.generators
     flip = (g[..., 1, :] < 0) | ((g[..., 1, :] == 0) & (g[..., 0, :] < 0))
     g = jnp.where(flip[..., None, :], -g, g)
@@ -208,6 +248,15 @@ def reduce_order(z: Zonotope, n_keep: int) -> Zonotope:
     is returned padded with zero generators to exactly ``n_keep``.
     """
     _check(z)
+    if isinstance(n_keep, bool):
+        raise TypeError(f"reduce_order: n_keep must be a static int >= 2, got {n_keep!r}")
+    try:
+        n_keep = operator.index(n_keep)
+    except TypeError:
+        raise TypeError(
+            f"reduce_order: n_keep must be a static int >= 2, got {n_keep!r} "
+            f"({type(n_keep).__name__})"
+        ) from None
     if n_keep < 2:
         raise ValueError(f"reduce_order needs n_keep >= 2, got {n_keep}")
     g = z.generators

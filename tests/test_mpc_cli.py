@@ -27,12 +27,59 @@ def _good():
     (lambda d: d["pedestrians"][0].__setitem__(2, [1.0, True]), "pedestrians[0][2][1]"),
     (lambda d: d["options"].__setitem__("colour", 1), "colour"),
     (lambda d: d["options"].__setitem__("polish", "yes"), "options.polish"),
+    (lambda d: d["options"].__setitem__("max_pedestrians", None), "options.max_pedestrians"),
+    (lambda d: d["options"].__setitem__("max_pedestrians", "5"), "options.max_pedestrians"),
+    (lambda d: d["options"].__setitem__("max_pedestrians", 2.5), "options.max_pedestrians"),
+    (lambda d: d["options"].__setitem__("max_pedestrians", True), "options.max_pedestrians"),
+    (lambda d: d["options"].__setitem__("max_pedestrians", 0), "options.max_pedestrians"),
+    (lambda d: d["options"].__setitem__("max_iter", 0), "options.max_iter"),
+    (lambda d: d["options"].__setitem__("max_iter", "50"), "options.max_iter"),
+    (lambda d: d["options"].__setitem__("ped_penalty", -1), "options.ped_penalty"),
+    (lambda d: d["options"].__setitem__("sensing_radius", -1), "options.sensing_radius"),
+    (lambda d: d["options"].__setitem__("safety_margin", None), "options.safety_margin"),
+    (lambda d: d["options"].__setitem__("networks", "trained"), "options.networks"),
+    (lambda d: d.__setitem__("option", d.pop("options")), r"unknown scenario field.*'option'.*"
+                                                          r"allowed: .*'options'"),
+    (lambda d: d.__setitem__("pedestrian", []), "'pedestrian'"),
+    (lambda d: d["robot"].__setitem__("omega", 0.1), r"'robot' field.*'omega'.*allowed: "
+                                                     r"\['theta', 'v', 'x', 'y'\]"),
 ])
 def test_bad_scenarios_name_the_field(mutate, field):
     d = _good()
     mutate(d)
-    with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+    if "*" not in field:  # a plain field name, not a pattern
+        field = field.replace("[", r"\[").replace("]", r"\]")
+    with pytest.raises(ValueError, match=field):
         parse_scenario(d)
+
+
+def test_good_scenario_options_and_shipped_example():
+    """Valid options parse to plain numbers; the built-in example (the repository's only
+    scenario file) parses."""
+    from importlib import resources
+
+    d = _good()
+    d["options"].update(max_pedestrians=1, max_iter=7.0, ped_penalty=None,
+                        sensing_radius=None, safety_margin=0.05, networks="demo")
+    opts = parse_scenario(d)["options"]
+    assert opts["max_pedestrians"] == 1 and opts["max_iter"] == 7
+    assert isinstance(opts["max_iter"], int) and opts["ped_penalty"] is None
+    d = _good()
+    d["pedestrians"] = []
+    d["options"] = None  # no options at all
+    assert parse_scenario(d)["options"] == {}
+    text = resources.files("zonojax").joinpath("scenarios/example.json").read_text()
+    parsed = parse_scenario(json.loads(text))
+    assert len(parsed["pedestrians"]) == 5 and parsed["options"]["max_pedestrians"] == 32
+
+
+def test_cli_unknown_top_level_key_exit_code(tmp_path, capsys):
+    d = _good()
+    d["option"] = d.pop("options")  # a typo used to be dropped silently
+    path = tmp_path / "typo.json"
+    path.write_text(json.dumps(d))
+    assert cli.main(["plan", "--scenario", str(path)]) == 2
+    assert "'option'" in capsys.readouterr().err
 
 
 def test_cli_bad_file_exit_code(tmp_path, capsys):

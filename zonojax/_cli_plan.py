@@ -15,6 +15,12 @@ Scenario schema (metres, radians, global frame)::
       }                                  # compile), off in the library's default
     }
 
+Every field is checked before anything is solved (``ValueError`` naming the field): unknown
+keys at the top level, in ``robot`` or in ``options`` are errors (no silently ignored
+typo); ``max_pedestrians`` is an integer >= the number of pedestrians; the numeric
+options get ``MPCConfig``'s checks (``ped_penalty`` null or > 0, ``sensing_radius`` null or
+> 0, ``safety_margin`` finite, ``max_iter`` an integer >= 1).
+
 Output JSON: ``status`` (string), ``u`` (N x 2), ``x`` ((N+1) x 4), ``ego_zonotopes`` and
 ``ped_zonotopes`` as ``{centers, generators}`` (generators 2 x n_g per zonotope;
 pedestrians indexed like the scenario), ``margins`` (every constraint value, <= 0 when
@@ -29,6 +35,9 @@ from importlib import resources
 
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
                 "sensing_radius", "max_iter", "polish"}
+_CONFIG_KEYS = ("ped_penalty", "safety_margin", "sensing_radius", "max_iter", "polish")
+_TOP_KEYS = ("robot", "goal", "pedestrians", "options")
+_ROBOT_KEYS = ("x", "y", "v", "theta")
 
 
 def register(sub) -> None:
@@ -53,21 +62,79 @@ def _point(value, field):
     return [_num(v, f"{field}[{i}]") for i, v in enumerate(value)]
 
 
+def _int(value, field, lo, what=""):
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        value = int(value)  # 32.0 is read as 32
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ValueError(f"scenario field {field!r} must be an integer >= {lo}{what}, got "
+                         f"{value!r}")
+    return value
+
+
+def _check_keys(obj, allowed, where):
+    unknown = set(obj) - set(allowed)
+    if unknown:
+        raise ValueError(f"unknown {where} field(s) {sorted(unknown)}; allowed: "
+                         f"{sorted(allowed)}")
+
+
+def _options(options, n) -> dict:
+    """Validated ``options`` (numbers as numbers); errors name ``options.<field>``."""
+    from zonojax.mpc._problem import MPCConfig
+
+    if not isinstance(options, dict):
+        raise ValueError("scenario field 'options' must be an object")
+    unknown = set(options) - _OPTION_KEYS
+    if unknown:
+        raise ValueError(f"unknown scenario option(s) {sorted(unknown)}; known: "
+                         f"{sorted(_OPTION_KEYS)}")
+    out = dict(options)
+    if "max_pedestrians" in options:
+        out["max_pedestrians"] = _int(options["max_pedestrians"], "options.max_pedestrians",
+                                      n, f" (the number of pedestrians, {n})")
+    if options.get("networks") not in (None, "pretrained", "demo"):
+        raise ValueError("scenario field 'options.networks' must be 'pretrained' or 'demo', "
+                         f"got {options['networks']!r}")
+    if not isinstance(options.get("holdout", "univ"), str):
+        raise ValueError("scenario field 'options.holdout' must be a string (a dataset "
+                         f"name), got {options['holdout']!r}")
+    if not isinstance(options.get("polish", True), bool):
+        raise ValueError("scenario field 'options.polish' must be true or false, got "
+                         f"{options['polish']!r}")
+    for key in ("ped_penalty", "safety_margin", "sensing_radius"):
+        if key in options:
+            if options[key] is None and key != "safety_margin":
+                continue
+            out[key] = _num(options[key], f"options.{key}")
+    if "max_iter" in options:
+        out["max_iter"] = _int(options["max_iter"], "options.max_iter", 1)
+    for key in _CONFIG_KEYS:  # MPCConfig's own checks (ranges), named like the scenario's
+        if key in out:
+            try:
+                MPCConfig(**{key: out[key]})
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"scenario field 'options.{key}': {err}") from None
+    return out
+
+
 def parse_scenario(data) -> dict:
     """Validate a scenario dict; returns ``{x0, goal, pedestrians, options}`` (plain lists).
 
-    Raises ``ValueError`` naming the offending field.
+    Raises ``ValueError`` naming the offending field; unknown fields (at the top level, in
+    ``robot`` and in ``options``) are errors too, so a typo is never silently ignored.
     """
     if not isinstance(data, dict):
         raise ValueError("scenario must be a JSON object")
+    _check_keys(data, _TOP_KEYS, "scenario")
     for key in ("robot", "goal", "pedestrians"):
         if key not in data:
             raise ValueError(f"scenario is missing the field {key!r}")
     robot = data["robot"]
     if not isinstance(robot, dict):
         raise ValueError("scenario field 'robot' must be an object {x, y, v, theta}")
+    _check_keys(robot, _ROBOT_KEYS, "scenario 'robot'")
     x0 = []
-    for k in ("x", "y", "v", "theta"):
+    for k in _ROBOT_KEYS:
         if k not in robot:
             raise ValueError(f"scenario is missing the field 'robot.{k}'")
         x0.append(_num(robot[k], f"robot.{k}"))
@@ -82,16 +149,7 @@ def parse_scenario(data) -> dict:
             raise ValueError(f"scenario field 'pedestrians[{i}]' must list 8 observed [x, y] "
                              f"positions, got {n}")
         hist.append([_point(p, f"pedestrians[{i}][{j}]") for j, p in enumerate(track)])
-    options = data.get("options", {}) or {}
-    if not isinstance(options, dict):
-        raise ValueError("scenario field 'options' must be an object")
-    unknown = set(options) - _OPTION_KEYS
-    if unknown:
-        raise ValueError(f"unknown scenario option(s) {sorted(unknown)}; known: "
-                         f"{sorted(_OPTION_KEYS)}")
-    if not isinstance(options.get("polish", True), bool):
-        raise ValueError("scenario field 'options.polish' must be true or false, got "
-                         f"{options['polish']!r}")
+    options = _options(data.get("options", {}) or {}, len(hist))
     return {"x0": x0, "goal": goal, "pedestrians": hist, "options": options}
 
 
@@ -123,19 +181,11 @@ def plan(scenario: dict) -> dict:
 
     from zonojax import mpc
 
-    opts = scenario["options"]
     n = len(scenario["pedestrians"])
-    p_max = int(opts.get("max_pedestrians", max(n, 1)))
-    if p_max < n:
-        raise ValueError(f"scenario option 'max_pedestrians'={p_max} is below the {n} "
-                         "pedestrians given")
-    cfg_kw = {}
-    for key in ("ped_penalty", "safety_margin", "sensing_radius"):
-        if key in opts:
-            cfg_kw[key] = None if opts[key] is None else _num(opts[key], f"options.{key}")
-    if "max_iter" in opts:
-        cfg_kw["max_iter"] = int(_num(opts["max_iter"], "options.max_iter"))
-    cfg_kw["polish"] = opts.get("polish", True)
+    opts = _options(scenario["options"], n)  # already valid from parse_scenario: a no-op
+    p_max = opts.get("max_pedestrians", max(n, 1))
+    cfg_kw = {key: opts[key] for key in _CONFIG_KEYS if key in opts}
+    cfg_kw.setdefault("polish", True)
     config = mpc.MPCConfig(**cfg_kw)
     ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"))
     hist = np.asarray(scenario["pedestrians"], float).reshape(n, 8, 2)

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
+import operator
+from collections.abc import Mapping
 
 import jax
 import jax.numpy as jnp
@@ -55,7 +59,8 @@ class MPCConfig:
       tol_feas: largest allowed constraint violation (m) for ``SOLVED``/``FEASIBLE``.
       tol_opt: stationarity tolerance: the largest change of an input under a projected
         step along the Lagrangian's gradient divided by ``1 + |grad cost|`` (input units).
-      rho0, rho_max, rho_growth: penalty parameter schedule.
+      rho0, rho_max, rho_growth: penalty parameter schedule (``rho0 > 0``,
+        ``rho_max >= rho0``, ``rho_growth > 1``).
       grid_points: before iterating, the pedestrian constraints (functions of ``u_f0``
         alone) are evaluated at this many ``u_f0`` values and the initial ``u_f0`` moves to
         the least-violating one nearest the initial guess if the guess violates more
@@ -83,6 +88,10 @@ class MPCConfig:
         Turn it on where plan quality at the cap matters more than a first call's compile
         time (in a single solve it costs little).
       verbose: print one line per iteration (``jax.debug.print``).
+
+    Every field is checked on construction (also by ``dataclasses.replace``): integers
+    are ints (not bools), numbers finite, ``polish``/``verbose`` bools; a wrong type raises
+    ``TypeError``, a value out of range ``ValueError``, both naming the field.
     """
 
     horizon: int = 4
@@ -109,18 +118,57 @@ class MPCConfig:
     verbose: bool = False
 
     def __post_init__(self):
-        if self.horizon < 1 or self.horizon + self.zonotope_index > 7:
+        # plain Python checks (the config is a static jit argument: never traced)
+        def fail(name, must, exc=ValueError):
+            raise exc(f"MPCConfig.{name} must be {must}, got {getattr(self, name)!r}")
+
+        def integer(name, lo):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                fail(name, f"an int >= {lo}", TypeError)
+            if v < lo:
+                fail(name, f"an int >= {lo}")
+
+        def real(name, lo=None, strict=False, optional=False):
+            v = getattr(self, name)
+            what = ("None or " if optional else "") + "a finite number" + (
+                "" if lo is None else f" {'>' if strict else '>='} {lo}")
+            if v is None and optional:
+                return
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                fail(name, what, TypeError)
+            if not math.isfinite(v) or (lo is not None and not (v > lo if strict else v >= lo)):
+                fail(name, what)
+
+        if not isinstance(self.lip, LIPParams):
+            fail("lip", "a zonojax.lip.LIPParams", TypeError)
+        integer("horizon", 1)
+        integer("zonotope_index", 0)
+        if self.horizon + self.zonotope_index > 7:
             raise ValueError("MPCConfig needs 1 <= horizon and horizon + zonotope_index <= 7 "
                              f"(7 network zonotopes), got {self.horizon}, {self.zonotope_index}")
-        for name in ("w_pos", "w_heading", "body_half_width", "tol_feas", "tol_opt", "rho0"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"MPCConfig.{name} must be >= 0, got {getattr(self, name)}")
-        if self.cold_starts not in (1, 2):
-            raise ValueError(f"MPCConfig.cold_starts must be 1 or 2, got {self.cold_starts}")
-        if self.infeasible_patience < 0:
-            raise ValueError("MPCConfig.infeasible_patience must be >= 0")
-        if self.max_iter < 1 or self.inner_iter < 1:
-            raise ValueError("MPCConfig.max_iter and inner_iter must be >= 1")
+        for name in ("w_pos", "w_heading", "body_half_width"):
+            real(name, 0.0)
+        real("v_terminal")
+        real("safety_margin")  # any sign: < 0 tolerates that much overlap
+        real("sensing_radius", 0.0, strict=True, optional=True)  # None: no radius
+        real("ped_penalty", 0.0, strict=True, optional=True)  # None: hard constraints
+        for name in ("tol_feas", "tol_opt", "rho0"):
+            real(name, 0.0, strict=True)
+        real("rho_max", 0.0, strict=True)
+        if self.rho_max < self.rho0:
+            fail("rho_max", f">= rho0 = {self.rho0!r}")
+        real("rho_growth", 1.0, strict=True)
+        for name in ("max_iter", "inner_iter"):
+            integer(name, 1)
+        integer("grid_points", 0)  # 0 or 1: no scan
+        integer("infeasible_patience", 0)  # 0: disabled
+        integer("cold_starts", 1)
+        if self.cold_starts > 2:
+            fail("cold_starts", "1 or 2")
+        for name in ("polish", "verbose"):
+            if not isinstance(getattr(self, name), bool):
+                fail(name, "a bool (True or False)", TypeError)
 
     @property
     def n_rows_ego(self) -> int:
@@ -161,40 +209,78 @@ class MPCProblem:
         return self.ped_history.shape[-3]
 
 
+def _shape_error(name, expected, got):
+    return ValueError(f"make_problem: {name} must have shape {expected}, got {tuple(got)}")
+
+
 def make_problem(x0, goal, ped_history, ppn_params, esn_params, *, ped_mask=None,
                  max_pedestrians: int | None = None, ppn_latent=None, esn_latent=None,
                  dtype=None) -> MPCProblem:
     """Build an :class:`MPCProblem`, padding the crowd to ``max_pedestrians`` rows.
 
     Args:
-      x0: ``(4,)``; goal: ``(2,)``; ped_history: ``(n, 8, 2)`` (``n`` may be 0).
+      x0: ``(4,)``; goal: ``(2,)``; ped_history: ``(n, 8, 2)`` (``n`` may be 0; an empty
+        ``[]`` is read as ``(0, 8, 2)``).
+      ppn_params, esn_params: network parameter trees ``{'params': ...}``.
       ped_mask: ``(n,)`` bool, default all true.
       max_pedestrians: padded size ``P >= n`` (default ``n``); keep it fixed to avoid
         recompiling when the crowd changes.
+      ppn_latent: ``(n, 16)`` or ``(P, 16)`` (padded with zeros), default zeros;
+        esn_latent: ``(16,)``, default zeros.
+    Only static shapes are checked (``ValueError`` naming the argument), so this also
+    works on traced arrays inside ``jit`` / ``vmap``.
     """
     dtype = dtype or jnp.zeros(()).dtype
     x0 = jnp.asarray(x0, dtype)
     goal = jnp.asarray(goal, dtype)
-    hist = jnp.asarray(ped_history, dtype).reshape(-1, OBS_LEN, 2)
+    if x0.shape != (4,):
+        raise _shape_error("x0", "(4,) = (x, y, v, theta)", x0.shape)
+    if goal.shape != (2,):
+        raise _shape_error("goal", "(2,)", goal.shape)
+    hist = jnp.asarray(ped_history, dtype)
+    if hist.shape == (0,):  # an empty list: no pedestrians
+        hist = hist.reshape(0, OBS_LEN, 2)
+    if hist.ndim != 3 or hist.shape[1:] != (OBS_LEN, 2):
+        raise _shape_error("ped_history", f"(n, {OBS_LEN}, 2) (n pedestrians, {OBS_LEN} "
+                           "observed positions, oldest first)", hist.shape)
     n = hist.shape[0]
-    p = n if max_pedestrians is None else int(max_pedestrians)
-    if x0.shape != (4,) or goal.shape != (2,):
-        raise ValueError(f"x0 must be (4,) and goal (2,), got {x0.shape}, {goal.shape}")
+    if max_pedestrians is None:
+        p = n
+    else:
+        try:
+            if isinstance(max_pedestrians, bool):
+                raise TypeError
+            p = operator.index(max_pedestrians)
+        except TypeError:
+            raise TypeError(f"make_problem: max_pedestrians must be an int, got "
+                            f"{max_pedestrians!r}") from None
     if p < n:
-        raise ValueError(f"{n} pedestrians do not fit max_pedestrians={p}")
+        raise ValueError(f"make_problem: {n} pedestrians do not fit max_pedestrians={p}")
+    for name, params in (("ppn_params", ppn_params), ("esn_params", esn_params)):
+        if not isinstance(params, Mapping) or "params" not in params:
+            kind = type(params).__name__
+            raise TypeError(f"make_problem: {name} must be a network parameter tree "
+                            f"{{'params': ...}} (load_pretrained / demo_params), got {kind}")
     mask = jnp.ones((n,), bool) if ped_mask is None else jnp.asarray(ped_mask, bool)
     if mask.shape != (n,):
-        raise ValueError(f"ped_mask must be ({n},), got {mask.shape}")
+        raise _shape_error("ped_mask", f"({n},) (one per pedestrian of ped_history)", mask.shape)
     hist = jnp.concatenate([hist, jnp.zeros((p - n, OBS_LEN, 2), dtype)])
     mask = jnp.concatenate([mask, jnp.zeros((p - n,), bool)])
     if ppn_latent is None:
         ppn_latent = jnp.zeros((p, LATENT_DIM), dtype)
     else:
         ppn_latent = jnp.asarray(ppn_latent, dtype)
+        if ppn_latent.ndim != 2 or ppn_latent.shape[0] not in (n, p) or \
+                ppn_latent.shape[1] != LATENT_DIM:
+            want = f"({n}, {LATENT_DIM})" + ("" if n == p else f" or ({p}, {LATENT_DIM})")
+            raise _shape_error("ppn_latent", want + " (n pedestrians or max_pedestrians rows)",
+                               ppn_latent.shape)
         ppn_latent = jnp.concatenate(
             [ppn_latent, jnp.zeros((p - ppn_latent.shape[0], LATENT_DIM), dtype)])
     esn_latent = (jnp.zeros((LATENT_DIM,), dtype) if esn_latent is None
                   else jnp.asarray(esn_latent, dtype))
+    if esn_latent.shape != (LATENT_DIM,):
+        raise _shape_error("esn_latent", f"({LATENT_DIM},)", esn_latent.shape)
     return MPCProblem(x0, goal, hist, mask, ppn_params, esn_params, ppn_latent, esn_latent)
 
 

@@ -127,7 +127,18 @@ def random_problem(rng: np.random.Generator, ppn_params, esn_params, n_peds: int
 
 def stack_problems(problems) -> MPCProblem:
     """Stack problems (same ``P``, shared network parameters) for ``solve_batch``."""
+    problems = list(problems)
+    if not problems:
+        raise ValueError("stack_problems needs at least one problem")
     first = problems[0]
+    for i, p in enumerate(problems):
+        if jnp.ndim(p.x0) != 1:
+            raise ValueError(f"stack_problems: problem {i} is already batched (x0 "
+                             f"{jnp.shape(p.x0)}); pass single problems (make_problem)")
+        if p.max_pedestrians != first.max_pedestrians:
+            raise ValueError(f"stack_problems: problem {i} has max_pedestrians="
+                             f"{p.max_pedestrians}, problem 0 has {first.max_pedestrians}; "
+                             "build them with the same max_pedestrians")
     stk = lambda name: jnp.stack([getattr(p, name) for p in problems])
     return MPCProblem(stk("x0"), stk("goal"), stk("ped_history"), stk("ped_mask"),
                       first.ppn_params, first.esn_params, stk("ppn_latent"), stk("esn_latent"))

@@ -1066,6 +1066,10 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
     Returns:
       :class:`Solution` with a leading axis ``B``.
     """
+    if jnp.ndim(problems.x0) != 2:
+        raise ValueError("solve_batch expects stacked problems (stack_problems), x0 (B, 4); "
+                         + ("got a single problem, use solve" if jnp.ndim(problems.x0) == 1
+                            else f"got x0 {jnp.shape(problems.x0)}"))
     if lanes is not None:
         lanes = int(lanes)
         if lanes < 1:

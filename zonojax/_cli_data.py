@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import json
 
+from zonojax._cli_common import HOLDOUTS, positive_int
+
 
 def register(sub) -> None:
     p = sub.add_parser("data-stats", help="window and neighbour statistics of ETH/UCY")
     p.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
-    p.add_argument("--holdout", nargs="*", default=None, help="holdouts (default: all five)")
-    p.add_argument("--max-neighbors", type=int, default=32)
+    p.add_argument("--holdout", nargs="*", default=None, choices=HOLDOUTS,
+                   help="holdouts (default: all five)")
+    p.add_argument("--max-neighbors", type=positive_int, default=32,
+                   help="neighbour slots per window (>= 1; default 32)")
     p.add_argument("--json", default=None, help="write the table here")
     p.set_defaults(func=run)
 

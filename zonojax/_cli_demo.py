@@ -3,16 +3,34 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="draw zonotopes, a Minkowski sum, an intersection test and "
                                     "an LIP rollout to a PNG")
-    p.add_argument("--out", default="demo.png", help="output image (default demo.png)")
+    p.add_argument("--out", default="demo.png",
+                   help="output PNG (default demo.png); an existing folder gets demo.png in "
+                        "it, a name without a suffix gets .png")
     p.set_defaults(func=run)
 
 
+def output_path(out) -> Path:
+    """Where ``--out`` makes the picture go: ``out/demo.png`` for an existing folder,
+    ``out.png`` for a name without a suffix (what matplotlib would write), else ``out``;
+    checked to be writable-looking before any work is done."""
+    path = Path(out).expanduser()
+    if path.is_dir():
+        path = path / "demo.png"
+    elif not path.suffix:
+        path = path.with_name(path.name + ".png")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"--out: folder {str(path.parent)!r} does not exist")
+    return path
+
+
 def run(args) -> int:
+    out = output_path(args.out)
     import jax.numpy as jnp
     import matplotlib
 
@@ -67,9 +85,9 @@ def run(args) -> int:
     ax2.set_xlabel("x [m]")
     ax2.set_ylabel("y [m]")
     fig.tight_layout()
-    fig.savefig(args.out, dpi=120)
+    fig.savefig(out, dpi=120)
     plt.close(fig)
     for name, ok in checks:
         print(f"[{'ok' if ok else 'FAIL'}] {name}")
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0 if all(ok for _, ok in checks) else 1

@@ -35,7 +35,9 @@ def register(subparsers) -> None:
         "--plan",
         type=Path,
         default=None,
-        help="optional .npy of LIP states (trials or 1, steps + 1, 4) to track instead of random plans",
+        help="optional .npy of LIP states to track instead of random plans, shape "
+             "(trials or 1, steps + 1, 4) (a 2-D (steps + 1, 4) plan is used for every trial); "
+             "checked against --trials and --steps",
     )
     p.add_argument(
         "--plan-source",
@@ -88,6 +90,42 @@ def _clip_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _load_plan(path: Path, trials: int, steps: int):
+    """The ``--plan`` file as ``(trials, steps + 1, 4)`` float LIP states, with errors that
+    name the file and the expected shape (docs/fullorder.md: ``(1 or trials, steps+1, 4)``)."""
+    import numpy as np
+
+    try:
+        plans = np.load(path, allow_pickle=False)
+    except (FileNotFoundError, IsADirectoryError, PermissionError):
+        raise
+    except (ValueError, OSError, EOFError) as err:
+        with open(path, "rb") as fh:
+            npy = fh.read(6) == b"\x93NUMPY"
+        why = f"a damaged .npy file: {err}" if npy else "no .npy header (a text file?)"
+        raise ValueError(
+            f"--plan {str(path)!r} is not a valid .npy array file ({why}); save the LIP "
+            f"states with numpy.save") from None
+    if not isinstance(plans, np.ndarray):  # an .npz archive
+        plans.close()
+        raise ValueError(  # noqa: TRY004 (bad input: the CLI's clean error)
+            f"--plan {str(path)!r} is an .npz archive; give one .npy array of LIP states "
+            f"(numpy.save)")
+    if not (np.issubdtype(plans.dtype, np.floating) or np.issubdtype(plans.dtype, np.integer)):
+        raise ValueError(f"--plan {str(path)!r} holds {plans.dtype} data, not numbers")
+    if plans.ndim == 2:
+        plans = plans[None]
+    want = f"(1 or --trials = {trials}, --steps + 1 = {steps + 1}, 4)"
+    if plans.ndim != 3 or plans.shape[0] not in (1, trials) or plans.shape[1:] != (steps + 1, 4):
+        raise ValueError(f"--plan {str(path)!r} must hold LIP states of shape {want} (or "
+                         f"({steps + 1}, 4) for every trial), got {plans.shape}")
+    if not np.all(np.isfinite(plans)):
+        raise ValueError(f"--plan {str(path)!r} holds non-finite values")
+    if plans.shape[0] == 1:
+        plans = np.repeat(plans, trials, 0)
+    return plans if np.issubdtype(plans.dtype, np.floating) else plans.astype(np.float64)
+
+
 def run(args) -> int:
     import jax
     import numpy as np
@@ -103,6 +141,11 @@ def run(args) -> int:
 
     if args.trials < 1 or args.steps < 2:
         raise ValueError("--trials must be >= 1 and --steps >= 2")
+    if args.plan is not None and args.plan_source != "random":
+        raise ValueError("--plan and --plan-source esn-mpc are exclusive")
+    plans = None
+    if args.plan is not None:  # before the model is loaded: a bad file fails at once
+        plans = _load_plan(args.plan, args.trials, args.steps)
     path = resolve_model_path(args.digit_model)
     record_every = None
     if args.clip is not None:
@@ -126,24 +169,12 @@ def run(args) -> int:
     t0 = time.perf_counter()
     sim = make_sim(path)
     key = jax.random.PRNGKey(args.seed)
-    if args.plan is not None and args.plan_source != "random":
-        raise ValueError("--plan and --plan-source esn-mpc are exclusive")
     if args.plan_source == "esn-mpc":
         from zonojax.fullorder._plans import esn_mpc_plans
 
         plans, nav = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
                                  crowd=args.crowd, v_max=args.v_max, seed=args.seed)
-    elif args.plan is not None:
-        plans = np.load(args.plan)
-        if plans.ndim == 2:
-            plans = plans[None]
-        if plans.shape[0] == 1:
-            plans = np.repeat(plans, args.trials, 0)
-        if plans.shape[0] != args.trials or plans.shape[-1] != 4:
-            raise ValueError(
-                f"--plan must hold (1 or trials, steps + 1, 4) LIP states, got {plans.shape}"
-            )
-    else:
+    elif plans is None:  # (else: --plan, loaded and checked above)
         plans = default_plans(
             jax.random.fold_in(key, 1),
             args.trials,

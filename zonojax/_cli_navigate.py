@@ -17,6 +17,7 @@ import platform
 import sys
 import time
 
+from zonojax._cli_common import nonnegative_int, positive_int
 from zonojax.sim._evaluate_registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
 
 HOLDOUTS = ("univ", "eth", "hotel", "zara1", "zara2")
@@ -37,11 +38,12 @@ def register(sub) -> None:
     p.add_argument("--baselines", action="store_true",
                    help="also run " + ", ".join(BASELINES))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=100, help="steps per trial (0.4 s each)")
+    p.add_argument("--steps", type=positive_int, default=100,
+                   help="steps per trial (0.4 s each; >= 1)")
     p.add_argument("--holdout", default="univ", choices=HOLDOUTS,
                    help="which shipped weights (trained without this scene)")
-    p.add_argument("--capacity", type=int, default=30,
-                   help="pedestrians the planner takes (nearest sensed first)")
+    p.add_argument("--capacity", type=positive_int, default=30,
+                   help="pedestrians the planner takes (nearest sensed first; >= 1)")
     p.add_argument("--ped-penalty", type=float, default=100.0,
                    help="ESN-MPC: the pedestrian constraints are softened by this quadratic "
                         "penalty, as the authors did (default 100)")
@@ -51,18 +53,19 @@ def register(sub) -> None:
                    help="ESN-MPC: required margin (m) of a pedestrian centre outside the "
                         "Minkowski sum")
     p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
-    p.add_argument("--chunk", type=int, default=10, help="steps per compiled scan chunk")
+    p.add_argument("--chunk", type=positive_int, default=10,
+                   help="steps per compiled scan chunk")
     p.add_argument("--lanes", type=int, default=None,
                    help="ESN-MPC: solve each step's trials as one work queue of this many "
                         "lanes (the arrived trials cost nothing); 0 = vmap the trials in "
                         f"lockstep (default: {CPU_LANES} on a CPU, where the queue ran 1000 "
                         "trials 5.3x faster; lockstep on accelerators)")
-    p.add_argument("--timing-steps", type=int, default=3,
+    p.add_argument("--timing-steps", type=nonnegative_int, default=3,
                    help="solve-time samples per trial (0: skip timing)")
     p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",
                    help="real-crowd replay on these held-out test scenes instead "
                         "('all' = the five; no value = univ)")
-    p.add_argument("--replay-limit", type=int, default=None,
+    p.add_argument("--replay-limit", type=positive_int, default=None,
                    help="at most this many robot-replaced pedestrians per scene")
     p.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
     p.add_argument("--json", default=None, help="write the results here")
@@ -277,12 +280,24 @@ def run_replay(args) -> int:
             raise ValueError(f"unknown scene {h!r}; expected some of {HOLDOUTS} or 'all'")
     planners = list(dict.fromkeys(args.planners + (list(BASELINES) if args.baselines else [])))
     env = E.EnvConfig(safety_distance=args.safety_distance)
+    # read every scene first: a held-out test split with no pedestrian the robot can replace
+    # is a clear error before any planner is built (not an empty table)
+    scene_sets = {}
+    for h in scenes:
+        files = split_files(args.data_dir, h, "test")
+        read = [read_scene(f) for f in files]
+        if not any(R.eligible_pedestrians(sc).size for sc in read):
+            rc = R.ReplayConfig()
+            raise ValueError(
+                f"no replay trials in {str(files[0].parent)!r} (holdout {h}): no pedestrian "
+                f"there has a gap-free track of >= {rc.min_frames} frames travelling more "
+                f"than {rc.min_travel} m")
+        scene_sets[h] = read
     rows = []
     hdr = (f"{'scene':8s} {'file':16s} {'planner':19s} {'trials':>6s} {'ADE m':>6s} "
            f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'min d m':>7s} {'wall s':>7s}")
     t_start = time.perf_counter()
     for h in scenes:
-        files = split_files(args.data_dir, h, "test")
         for pl_name in planners:
             try:
                 planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
@@ -294,8 +309,7 @@ def run_replay(args) -> int:
                 continue
             per_all = []
             wall = 0.0
-            for f in files:
-                scene = read_scene(f)
+            for scene in scene_sets[h]:
                 trials = R.replay_trials(scene, env, limit=args.replay_limit)
                 if trials is None:
                     continue

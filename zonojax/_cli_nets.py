@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import json
 
-from zonojax._cli_common import model_parsers
-
-HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
+from zonojax._cli_common import HOLDOUTS, model_parsers, positive_int
 
 
 def register(sub) -> None:
@@ -23,8 +21,9 @@ def register(sub) -> None:
         p.add_argument("--data-dir", default=None,
                        help="ETH/UCY root (default: $ZONOJAX_DATA)")
         p.add_argument("--seed", type=int, default=0)
-        p.add_argument("--epochs", type=int, default=None, help="override the default epochs")
-        p.add_argument("--batch-size", type=int, default=None)
+        p.add_argument("--epochs", type=positive_int, default=None,
+                       help="override the default epochs")
+        p.add_argument("--batch-size", type=positive_int, default=None)
         p.add_argument("--lr", type=float, default=None)
         p.add_argument("--out-dir", default=None,
                        help="weights root (default: the package's zonojax/weights, i.e. "
@@ -41,7 +40,8 @@ def register(sub) -> None:
         e.add_argument("--data-dir", default=None,
                        help="ETH/UCY root (default: $ZONOJAX_DATA)")
         e.add_argument("--weights-dir", default=None, help="weights root (default: shipped)")
-        e.add_argument("--samples", type=int, default=20, help="latent draws for best-of-K")
+        e.add_argument("--samples", type=positive_int, default=20,
+                       help="latent draws for best-of-K (>= 1)")
         e.add_argument("--scale", type=float, default=None,
                        help="latent std for best-of-K (default: PPN 1.3, ESN 1.0)")
         e.add_argument("--json", default=None, help="write the metrics here")

@@ -10,7 +10,7 @@ import json
 import platform
 import time
 
-from zonojax._cli_common import model_parsers
+from zonojax._cli_common import HOLDOUTS, model_parsers, positive_int
 
 PUBLISHED = {
     # Gupta et al. 2018, Table 1: ADE / FDE (m), 8 observed / 12 predicted, best of 20.
@@ -28,13 +28,13 @@ SUBSET_SCENES = 24
 def register(sub) -> None:
     tr = model_parsers(sub, "train", "train a model").add_parser(
         "sgan", help="train our Social-GAN crowd model on ETH/UCY (leave-one-out)")
-    tr.add_argument("--holdout", required=True, help="held-out dataset (eth hotel univ zara1 zara2)")
+    tr.add_argument("--holdout", required=True, choices=HOLDOUTS, help="held-out dataset")
     tr.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
     tr.add_argument("--out", default=None, help="weights folder (default: the package's "
                                                 "zonojax/weights/sgan)")
-    tr.add_argument("--iterations", type=int, default=None)
-    tr.add_argument("--batch-size", type=int, default=None)
-    tr.add_argument("--best-k", type=int, default=None)
+    tr.add_argument("--iterations", type=positive_int, default=None)
+    tr.add_argument("--batch-size", type=positive_int, default=None)
+    tr.add_argument("--best-k", type=positive_int, default=None)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--max-seconds", type=float, default=None,
                     help="stop early after this much training time (the card records the "
@@ -44,12 +44,12 @@ def register(sub) -> None:
 
     ev = model_parsers(sub, "eval", "evaluate a model").add_parser(
         "sgan", help="best-of-20 ADE/FDE (8 obs / 12 pred) of SGAN vs constant velocity")
-    ev.add_argument("--holdout", required=True)
-    ev.add_argument("--data-dir", default=None)
+    ev.add_argument("--holdout", required=True, choices=HOLDOUTS)
+    ev.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
     ev.add_argument("--weights-dir", default=None, help="default: the shipped weights")
-    ev.add_argument("--num-samples", type=int, default=20)
-    ev.add_argument("--subset", type=int, default=None,
-                    help="only the first N test scenes (file order)")
+    ev.add_argument("--num-samples", type=positive_int, default=20)
+    ev.add_argument("--subset", type=positive_int, default=None,
+                    help="only the first N (>= 1) test scenes (file order)")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", default=None, help="write the metrics here")
     ev.set_defaults(func=run_eval)
@@ -60,6 +60,21 @@ def _fmt(m):
             f"(per agent {m['ade_agent']:.3f} / {m['fde_agent']:.3f}); constant velocity "
             f"ADE {m['cv_ade']:.3f} FDE {m['cv_fde']:.3f} m; {m['scenes']} scenes, "
             f"{m['agents']} agents")
+
+
+def _sequences(sg, args, part: str, seq_len: int):
+    """``sg.load_sequences`` of ``part``, with a clear error if it has no scenes at all
+    (files too short for one ``seq_len``-frame sequence): SGAN cannot train or be scored
+    on nothing."""
+    from zonojax.data import resolve_data_dir
+
+    seqs, hashes = sg.load_sequences(args.data_dir, args.holdout, part, seq_len)
+    if not seqs:
+        folder = resolve_data_dir(args.data_dir) / args.holdout / part
+        raise ValueError(
+            f"no {part} scenes in {str(folder)!r} (holdout {args.holdout}): SGAN needs "
+            f">= 2 pedestrians present together at {seq_len} consecutive annotated frames")
+    return seqs, hashes
 
 
 def run_train(args) -> int:
@@ -73,9 +88,9 @@ def run_train(args) -> int:
                               ("best_k", args.best_k)) if v is not None}
     cfg = sg.SGANConfig(seed=args.seed, **over)
     print(f"SGAN train, holdout {args.holdout}: {cfg}")
-    seqs, h_train = sg.load_sequences(args.data_dir, args.holdout, "train")
-    val, h_val = sg.load_sequences(args.data_dir, args.holdout, "val")
-    test, h_test = sg.load_sequences(args.data_dir, args.holdout, "test")
+    seqs, h_train = _sequences(sg, args, "train", cfg.obs_len + cfg.pred_len)
+    val, h_val = _sequences(sg, args, "val", cfg.obs_len + cfg.pred_len)
+    test, h_test = _sequences(sg, args, "test", cfg.obs_len + cfg.pred_len)
     data = sg.pad_sequences(seqs)
     print(f"  {data.count} training scenes ({data.agents} agents); buckets "
           f"{ {b: t.shape[0] for b, (t, _) in data.buckets.items()} }")
@@ -113,10 +128,11 @@ def run_train(args) -> int:
 def run_eval(args) -> int:
     from zonojax.sim.crowds import _sgan as sg
 
-    params = sg.load_sgan(args.holdout, args.weights_dir)
-    test, _ = sg.load_sequences(args.data_dir, args.holdout, "test")
-    if args.subset:
+    cfg = sg.load_card(args.holdout, args.weights_dir)["config"]  # cheap: a JSON card
+    test, _ = _sequences(sg, args, "test", cfg.get("obs_len", 8) + cfg.get("pred_len", 12))
+    if args.subset is not None:
         test = test[: args.subset]
+    params = sg.load_sgan(args.holdout, args.weights_dir)
     m = sg.evaluate(params, sg.pad_sequences(test), args.num_samples, args.seed)
     pub = {k: v.get(args.holdout) for k, v in PUBLISHED.items() if isinstance(v, dict)}
     m.update(holdout=args.holdout, published=pub, published_source=PUBLISHED["source"])

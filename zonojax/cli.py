@@ -38,11 +38,27 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
+    command = " ".join(c for c in (args.command, getattr(args, "model", None)) if c)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as err:  # bad input: a clear message, no traceback
-        print(f"zonojax {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return _error(command, err)
+    except OSError as err:
+        # a path the user gave that cannot be read or written (a directory, no permission,
+        # ...): the OS names it. Errors without a file name are not about the user's input.
+        if err.filename is None:
+            raise
+        return _error(command, err)
+
+
+def _error(command: str, err: Exception) -> int:
+    if isinstance(err, OSError) and err.filename is not None and err.strerror:
+        names = [str(err.filename)] + ([str(err.filename2)] if err.filename2 else [])
+        msg = f"{err.strerror}: " + " -> ".join(repr(n) for n in names)
+    else:
+        msg = str(err)
+    print(f"zonojax {command}: error: {msg}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

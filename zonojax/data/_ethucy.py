@@ -182,25 +182,34 @@ def read_annotations(path: str | os.PathLike) -> np.ndarray:
     """
     path = Path(path)
     rows, lines = [], []
-    with open(path, encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            fields = line.split()
-            if not fields:
-                continue
-            if len(fields) != 4:
-                raise DataError(
-                    f"{path}:{lineno}: expected 4 fields 'frame ped_id x y', got {len(fields)}"
-                )
-            try:
-                vals = [float(f) for f in fields]
-            except ValueError:
-                raise DataError(f"{path}:{lineno}: non-numeric field in {line.strip()!r}")
-            if not all(np.isfinite(vals)):
-                raise DataError(f"{path}:{lineno}: non-finite value in {line.strip()!r}")
-            if vals[0] != round(vals[0]) or vals[1] != round(vals[1]):
-                raise DataError(f"{path}:{lineno}: frame and ped_id must be integers")
-            rows.append(vals)
-            lines.append(lineno)
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        lineno = raw[: err.start].count(b"\n") + 1
+        raise DataError(
+            f"{path}:{lineno}: not a UTF-8 text file ({err.reason} at byte {err.start}); "
+            f"expected 'frame ped_id x y' lines"
+        ) from None
+    text = text.replace("\r\n", "\n").replace("\r", "\n")  # as open() would read it
+    for lineno, line in enumerate(text.split("\n"), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != 4:
+            raise DataError(
+                f"{path}:{lineno}: expected 4 fields 'frame ped_id x y', got {len(fields)}"
+            )
+        try:
+            vals = [float(f) for f in fields]
+        except ValueError:
+            raise DataError(f"{path}:{lineno}: non-numeric field in {line.strip()!r}")
+        if not all(np.isfinite(vals)):
+            raise DataError(f"{path}:{lineno}: non-finite value in {line.strip()!r}")
+        if vals[0] != round(vals[0]) or vals[1] != round(vals[1]):
+            raise DataError(f"{path}:{lineno}: frame and ped_id must be integers")
+        rows.append(vals)
+        lines.append(lineno)
     if not rows:
         raise DataError(f"{path}: no annotations")
     arr = np.asarray(rows, dtype=np.float64)

@@ -100,6 +100,8 @@ def _best_of(centers_k: np.ndarray, future: np.ndarray) -> dict:
 
 def _chunked(fn, arrays: dict, chunk: int):
     n = len(next(iter(arrays.values())))
+    if n == 0:
+        raise ValueError("no samples to evaluate (the split has no windows with a neighbour)")
     parts = [fn(**{k: jnp.asarray(v[s:s + chunk]) for k, v in arrays.items()})
              for s in range(0, n, chunk)]
     return jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *parts)
@@ -117,6 +119,13 @@ def _esn_mean(params, goal, neighbor_points, ego_next):
     z = jnp.zeros(goal.shape[:-1] + (LATENT_DIM,), goal.dtype)
     zon = esn_predict(params, goal, neighbor_points, ego_next, z)
     return zon.center, zon.generators
+
+
+def _check_inputs(data: dict, n_samples: int) -> None:
+    if int(n_samples) < 1:
+        raise ValueError(f"n_samples (latent draws for best-of-K) must be >= 1, got {n_samples}")
+    if len(data["future"]) == 0:
+        raise ValueError("no samples to evaluate (the split has no windows with a neighbour)")
 
 
 def _sample_centers(fn, params, arrays, n_samples, scale, seed, chunk):
@@ -142,6 +151,7 @@ def _esn_centers_z(params, goal, neighbor_points, ego_next, z):
 def evaluate_ppn(params, data: dict, n_samples: int = 20, scale: float = 1.3, seed: int = 0,
                  chunk: int = 65536) -> tuple[dict, dict]:
     """Metrics of PPN on samples ``data`` (``ppn_arrays``). Returns ``(metrics, preds)``."""
+    _check_inputs(data, n_samples)
     arrays = {"past": data["past"], "robot_next": data["robot_next"]}
     c, g, end = _chunked(lambda **a: _ppn_mean(params, **a), arrays, chunk)
     fut = np.asarray(data["future"])
@@ -160,6 +170,7 @@ def evaluate_esn(params, data: dict, past: np.ndarray | None = None, n_samples: 
                  scale: float = 1.0, seed: int = 0, chunk: int = 65536) -> tuple[dict, dict]:
     """Metrics of ESN on samples ``data`` (``esn_arrays``); ``past (N, 8, 2)`` (the ego's
     observed positions) enables the observed-velocity baselines. ``(metrics, preds)``."""
+    _check_inputs(data, n_samples)
     arrays = {k: data[k] for k in ("goal", "neighbor_points", "ego_next")}
     c, g = _chunked(lambda **a: _esn_mean(params, **a), arrays, chunk)
     fut = np.asarray(data["future"])

@@ -202,9 +202,13 @@ def train(train_data: dict, val_data: dict, config: TrainConfig,
     net, cfg = config.net, config
     tr, va = _inputs(net, train_data), _inputs(net, val_data)
     n = tr["future"].shape[0]
+    if n == 0:
+        raise ValueError(f"no {net} training samples (the training split has no windows "
+                         f"with a neighbour)")
+    if va["future"].shape[0] == 0:
+        raise ValueError(f"no {net} validation samples (the validation split has no windows "
+                         f"with a neighbour)")
     bs = min(cfg.batch_size, n)
-    if n // bs < 1:
-        raise ValueError("no training samples")
     key = jax.random.PRNGKey(cfg.seed)
     k_init, k_run = jax.random.split(key)
     params = init_params if init_params is not None else (

@@ -9,9 +9,9 @@ import time
 import jax
 import numpy as np
 
-from zonojax.data import load_split
+from zonojax.data import load_split, resolve_data_dir
 from zonojax.models._eval import evaluate_esn, evaluate_ppn
-from zonojax.models._pretrained import load_pretrained, save_weights
+from zonojax.models._pretrained import load_pretrained, save_weights, weights_path
 from zonojax.models._samples import esn_arrays, ppn_arrays
 from zonojax.models._train import TrainConfig, default_config, train
 
@@ -26,6 +26,36 @@ def check_subset(n_windows_with_neighbors: int, size: int = CHECK_SUBSET_SIZE) -
     return np.linspace(0, n_windows_with_neighbors - 1, size).round().astype(np.int64)
 
 
+def _no_windows(split, holdout: str, data_dir, what: str) -> ValueError:
+    """The error for a split with no windows with neighbours (no PPN/ESN samples)."""
+    where = f"<data>/{holdout}/{split.part}"
+    try:
+        where = repr(str(resolve_data_dir(data_dir) / holdout / split.part))
+    except ValueError:  # a prepared split of unknown origin
+        pass
+    return ValueError(
+        f"no {what} windows in {where} (holdout {holdout}): {split.stats.files} file(s), "
+        f"{split.stats.windows} window(s), none with a neighbour; a window needs a "
+        f"pedestrian present at 16 consecutive annotated frames with another within 4 m")
+
+
+def _load_weights(net: str, holdout: str, root, flag: str, alt_flag: str | None = None,
+                  why: str = ""):
+    """``load_pretrained`` whose missing-weights hint names a command that writes the
+    weights where they were looked for (``--out-dir root``), not into the shipped ones."""
+    try:
+        return load_pretrained(net, holdout, root)
+    except FileNotFoundError:
+        if root is None:
+            raise
+        hint = f"`zonojax train {net} --holdout {holdout} --out-dir {root}`"
+        alt = (f", or point {alt_flag} at a weights root holding {net}/{holdout}"
+               if alt_flag else "")
+        raise FileNotFoundError(
+            f"no {net.upper()} weights for holdout {holdout} under {flag} {root} (looked for "
+            f"{weights_path(net, holdout, root)}){why}: train them with {hint}{alt}") from None
+
+
 def _samples(net, windows, ppn_params):
     if net == "ppn":
         return ppn_arrays(windows)
@@ -38,12 +68,15 @@ def evaluate_holdout(net: str, holdout: str, data_dir=None, params=None, ppn_par
     """Metrics of ``net`` on ``holdout``'s test split. Parameters default to the shipped
     ones (``weights_root`` to use others). ESN's neighbour futures come from PPN (prior
     mean) of the same holdout. Returns ``(metrics, preds, windows_with_neighbors)``."""
+    if params is None:  # the weights first: cheap, so missing ones fail before the data
+        params = _load_weights(net, holdout, weights_root, "--weights-dir")
+    if net == "esn" and ppn_params is None:
+        ppn_params = _load_weights("ppn", holdout, weights_root, "--weights-dir",
+                                   why="; ESN needs them")
     split = split or load_split(data_dir, holdout, "test")
     w = split.windows.with_neighbors()
-    if params is None:
-        params = load_pretrained(net, holdout, weights_root)
-    if net == "esn" and ppn_params is None:
-        ppn_params = load_pretrained("ppn", holdout, weights_root)
+    if len(w) == 0:
+        raise _no_windows(split, holdout, data_dir, "test")
     data = _samples(net, w, ppn_params)
     if net == "ppn":
         metrics, preds = evaluate_ppn(params, data, n_samples, 1.3 if scale is None else scale)
@@ -84,10 +117,18 @@ def train_holdout(net: str, holdout: str, data_dir=None, seed: int = 0,
     if config.net != net:
         raise ValueError(f"config is for {config.net!r}, not {net!r}")
     t_start = time.perf_counter()
-    splits = {p: load_split(data_dir, holdout, p) for p in ("train", "val", "test")}
     ppn_params = None
-    if net == "esn":
-        ppn_params = load_pretrained("ppn", holdout, ppn_root if ppn_root else out_root)
+    if net == "esn":  # first: a missing PPN fails before the data is read
+        why = "; ESN trains on their predictions"
+        if ppn_root:
+            ppn_params = _load_weights("ppn", holdout, ppn_root, "--ppn-dir", why=why)
+        else:
+            ppn_params = _load_weights("ppn", holdout, out_root, "--out-dir", "--ppn-dir",
+                                       why=why)
+    splits = {p: load_split(data_dir, holdout, p) for p in ("train", "val", "test")}
+    for p, s in splits.items():  # every part needs samples: fail before any training
+        if s.stats.windows_with_neighbors == 0:
+            raise _no_windows(s, holdout, data_dir, p)
     tr = _samples(net, splits["train"].windows, ppn_params)
     va = _samples(net, splits["val"].windows, ppn_params)
     if log:

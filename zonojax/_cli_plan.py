@@ -84,10 +84,7 @@ def _options(options, n) -> dict:
 
     if not isinstance(options, dict):
         raise ValueError("scenario field 'options' must be an object")
-    unknown = set(options) - _OPTION_KEYS
-    if unknown:
-        raise ValueError(f"unknown scenario option(s) {sorted(unknown)}; known: "
-                         f"{sorted(_OPTION_KEYS)}")
+    _check_keys(options, _OPTION_KEYS, "scenario 'options'")
     out = dict(options)
     if "max_pedestrians" in options:
         out["max_pedestrians"] = _int(options["max_pedestrians"], "options.max_pedestrians",

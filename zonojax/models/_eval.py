@@ -100,8 +100,6 @@ def _best_of(centers_k: np.ndarray, future: np.ndarray) -> dict:
 
 def _chunked(fn, arrays: dict, chunk: int):
     n = len(next(iter(arrays.values())))
-    if n == 0:
-        raise ValueError("no samples to evaluate (the split has no windows with a neighbour)")
     parts = [fn(**{k: jnp.asarray(v[s:s + chunk]) for k, v in arrays.items()})
              for s in range(0, n, chunk)]
     return jax.tree_util.tree_map(lambda *x: np.concatenate([np.asarray(a) for a in x]), *parts)

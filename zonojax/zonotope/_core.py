@@ -72,6 +72,14 @@ def _check_point(fn: str, name: str, p) -> None:
         raise ValueError(f"{fn}: {name} must have shape (..., 2), got {shape}")
 
 
+def _at_least_one_generator(z: Zonotope) -> Zonotope:
+    """``z``, or for a zonotope without generators (the point ``c``) the same set as
+    ``<c, [0]>``, one zero-length generator, so its polygon and rows are defined."""
+    if z.n_generators > 0:
+        return z
+    return Zonotope(z.center, jnp.zeros(z.generators.shape[:-1] + (1,), z.generators.dtype))
+
+
 def _broadcast(z: Zonotope) -> Zonotope:
     shape = z.batch_shape
     n_g = z.generators.shape[-1]
@@ -140,9 +148,7 @@ def halfspaces(z: Zonotope) -> tuple[jax.Array, jax.Array]:
       ``A: (..., 2 m + 2, 2)`` and ``b: (..., 2 m + 2)`` with ``m = max(n_g, 1)``.
     """
     _check(z)
-    z = _broadcast(z)
-    if z.n_generators == 0:
-        z = Zonotope(z.center, jnp.zeros(z.generators.shape[:-1] + (1,), z.generators.dtype))
+    z = _at_least_one_generator(_broadcast(z))
     g = z.generators
     sq = jnp.sum(g * g, axis=-2)  # (..., n_g)
     longest = jnp.take_along_axis(g, jnp.argmax(sq, axis=-1)[..., None, None], axis=-1)
@@ -208,9 +214,7 @@ def vertices(z: Zonotope) -> jax.Array:
     (one zero-length generator, as in :func:`halfspaces`): two vertices, both ``c``.
     """
     _check(z)
-    z = _broadcast(z)
-    if z.n_generators == 0:
-        z = Zonotope(z.center, jnp.zeros(z.generators.shape[:-1] + (1,), z.generators.dtype))
+    z = _at_least_one_generator(_broadcast(z))
     g = z.generators
     flip = (g[..., 1, :] < 0) | ((g[..., 1, :] == 0) & (g[..., 0, :] < 0))
     g = jnp.where(flip[..., None, :], -g, g)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
+from zonojax.data import HOLDOUTS  # noqa: F401 (the CLI's --holdout choices)
 
 
 def model_parsers(sub, parent: str, help_text: str):

@@ -17,10 +17,11 @@ import platform
 import sys
 import time
 
+from zonojax._cli_common import HOLDOUTS as _DATA_HOLDOUTS
 from zonojax._cli_common import nonnegative_int, positive_int
 from zonojax.sim._evaluate_registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
 
-HOLDOUTS = ("univ", "eth", "hotel", "zara1", "zara2")
+HOLDOUTS = ("univ",) + tuple(h for h in _DATA_HOLDOUTS if h != "univ")  # univ first: the default
 
 
 def register(sub) -> None:

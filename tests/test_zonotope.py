@@ -383,3 +383,15 @@ def test_reduce_order_rejects_non_int_order(bad):
 
 def test_reduce_order_accepts_numpy_int():
     assert zt.reduce_order(_BOX, np.int64(3)).generators.shape == (2, 3)
+
+
+def test_points_and_matrices_accept_array_likes():
+    # lists, tuples and numpy arrays are accepted as jnp functions accept them
+    ref = zt.margin(_BOX, jnp.array([3.0, 0.0]))
+    assert float(zt.margin(_BOX, [3.0, 0.0])) == pytest.approx(float(ref)) == pytest.approx(2.0)
+    assert float(zt.margin(_BOX, (3.0, 0.0))) == pytest.approx(2.0)
+    assert [bool(x) for x in zt.contains(_BOX, [[0.5, 0.5], [2.0, 0.0]])] == [True, False]
+    np.testing.assert_allclose(zt.translate(_BOX, [1.0, -1.0]).center, [1.0, -1.0])
+    np.testing.assert_allclose(zt.linear_map([[2.0, 0.0], [0.0, 3.0]], _BOX).generators,
+                               [[2.0, 0.0], [0.0, 3.0]])
+    np.testing.assert_allclose(zt.linear_map(np.eye(2), _BOX).generators, np.eye(2))

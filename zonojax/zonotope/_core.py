@@ -65,11 +65,13 @@ def _check(z: Zonotope) -> None:
         )
 
 
-def _check_point(fn: str, name: str, p) -> None:
-    """``p`` must be ``(..., 2)`` (static shape only; lists and tracers are fine)."""
+def _as_point(fn: str, name: str, p) -> jax.Array:
+    """``p`` as an array of shape ``(..., 2)``; lists, tuples and numpy arrays are
+    accepted like ``jnp`` functions accept them, and the shape is checked statically."""
     shape = jnp.shape(p)
     if len(shape) < 1 or shape[-1] != 2:
         raise ValueError(f"{fn}: {name} must have shape (..., 2), got {shape}")
+    return jnp.asarray(p)
 
 
 def _at_least_one_generator(z: Zonotope) -> Zonotope:
@@ -105,6 +107,7 @@ def linear_map(matrix: jax.Array, z: Zonotope) -> Zonotope:
     shape = jnp.shape(matrix)
     if len(shape) < 2 or shape[-2:] != (2, 2):
         raise ValueError(f"linear_map: matrix must have shape (..., 2, 2), got {shape}")
+    matrix = jnp.asarray(matrix)
     return Zonotope(
         jnp.einsum("...ij,...j->...i", matrix, z.center),
         jnp.einsum("...ij,...jk->...ik", matrix, z.generators),
@@ -114,7 +117,7 @@ def linear_map(matrix: jax.Array, z: Zonotope) -> Zonotope:
 def translate(z: Zonotope, offset: jax.Array) -> Zonotope:
     """``Z + t`` for ``offset: (..., 2)``."""
     _check(z)
-    _check_point("translate", "offset", offset)
+    offset = _as_point("translate", "offset", offset)
     return Zonotope(z.center + offset, z.generators)
 
 
@@ -183,7 +186,7 @@ def margin(z: Zonotope, p: jax.Array) -> jax.Array:
       ``(...)`` margins in the units of ``p``.
     """
     _check(z)
-    _check_point("margin", "p", p)
+    p = _as_point("margin", "p", p)
     a, b = halfspaces(z)
     return jnp.max(jnp.einsum("...ij,...j->...i", a, p) - b, axis=-1)
 
@@ -191,7 +194,7 @@ def margin(z: Zonotope, p: jax.Array) -> jax.Array:
 def contains(z: Zonotope, p: jax.Array, tol: float = 1e-9) -> jax.Array:
     """Whether ``p: (..., 2)`` lies in ``Z`` (within ``tol``); boolean ``(...)``."""
     _check(z)
-    _check_point("contains", "p", p)
+    p = _as_point("contains", "p", p)
     return margin(z, p) <= tol
 
 

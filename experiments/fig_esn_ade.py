@@ -5,13 +5,17 @@
 (b) a snapshot: ESN zonotopes (cyan), the ground-truth midpoints (red), the goal (yellow
 star) and the neighbours' PPN zonotopes and current positions (green).
 
-    PYTHONPATH=. python experiments/fig_esn_ade.py --data-dir $ZONOJAX_DATA \
-        --out fig_esn_ade.png [--sample INDEX]
+    python experiments/fig_esn_ade.py [--data-dir DIR] [--out figures/fig_esn_ade.png]
+        [--sample INDEX]
+
+``--out`` is the PNG's path; a path without a suffix is a folder that receives
+``fig_esn_ade.png``. Missing folders are made before the evaluation runs.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import matplotlib
 
@@ -34,11 +38,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data-dir", default=None)
     ap.add_argument("--holdout", default="univ")
-    ap.add_argument("--out", default="fig_esn_ade.png")
+    ap.add_argument("--out", type=Path, default=Path("figures") / "fig_esn_ade.png",
+                    help="PNG path, or a folder (no suffix) for fig_esn_ade.png "
+                         "(default: figures/fig_esn_ade.png)")
     ap.add_argument("--sample", type=int, default=None,
                     help="snapshot sample (default: one with 3-6 neighbours near the median "
                          "error)")
     args = ap.parse_args(argv)
+    if not args.out.suffix:
+        args.out = args.out / "fig_esn_ade.png"
+    args.out.parent.mkdir(parents=True, exist_ok=True)
 
     m, preds, w = evaluate_holdout("esn", args.holdout, args.data_dir, n_samples=1)
     fut = preds["future"]

@@ -5,7 +5,7 @@ values.
     python experiments/table_params.py [--out figures/]
 
 Writes ``table_params.md`` and ``table_params.tex``; prints the Markdown. A row whose value
-differs from the paper is marked (and explained in the notes column).
+differs from the paper is marked ``≠`` and explained in its note column.
 """
 
 from __future__ import annotations
@@ -43,6 +43,15 @@ NOTES_TABLE_I = {
     ("ESN", "E_latent"): "last layer outputs (μ, log σ²) of the 16-d latent: 2 × 16",
 }
 
+NOTES_TABLE_II = {
+    "pedestrian constraint": "the library's default is the hard constraint; `zonojax navigate` "
+                             "uses the paper's soft form (`--ped-penalty 100`, "
+                             "`MPCConfig(ped_penalty=100.0)`)",
+    "iteration cap": "the paper's cap is IPOPT's iterations; ours caps Newton steps, all "
+                     "outer loops together",
+    "safety distance d": "the paper names d without a value",
+}
+
 
 def parameter_rows():
     """``(group, parameter, zonojax default, paper value, unit)``."""
@@ -66,7 +75,7 @@ def parameter_rows():
         ("MPC", "sensing radius", M.sensing_radius, 4.0, "m"),
         ("MPC", "pedestrian constraint", "hard (AL)" if M.ped_penalty is None else M.ped_penalty,
          "soft, penalty 100", ""),
-        ("MPC", "iteration cap", M.max_iter, "50 (IPOPT)", "iterations"),
+        ("MPC", "iteration cap", M.max_iter, 50, "iterations"),
         ("Env", "arena", V.arena_size, 14.0, "m (square side)"),
         ("Env", "goal", V.goal, (10.0, 10.0), "m"),
         ("Env", "start", f"({V.start_x:g}, U[{V.start_y[0]:g}, {V.start_y[1]:g}])", "(0, U[0, 13])", "m"),
@@ -94,10 +103,12 @@ def to_markdown(net_rows, par_rows) -> str:
         note = NOTES_TABLE_I.get((net, mod), "" if widths == paper else "differs")
         out.append(f"| {net} | `{mod}` | {widths} | {paper} | {note} |")
     out += ["", "### Table II — model, MPC and simulation parameters (library defaults)", "",
-            "| group | parameter | zonojax | paper | unit |", "| --- | --- | --- | --- | --- |"]
+            "| group | parameter | zonojax | paper | unit | note |",
+            "| --- | --- | --- | --- | --- | --- |"]
     for group, name, ours, paper, unit in par_rows:
         mark = "" if _same(ours, paper) else " ≠"
-        out.append(f"| {group} | {name} | {ours}{mark} | {paper} | {unit} |")
+        note = NOTES_TABLE_II.get(name, "")
+        out.append(f"| {group} | {name} | {ours}{mark} | {paper} | {unit} | {note} |")
     return "\n".join(out) + "\n"
 
 

@@ -35,3 +35,11 @@ def test_table_params_matches_paper_widths(tmp_path):
         if cells[1] != "`E_latent`" or cells[0] != "ESN":
             assert cells[2] == cells[3], r
     assert "| LIP | step time T | 0.4 | 0.4 | s |" in md
+    # a row is marked as differing exactly when the values differ, and then has a note
+    table2 = [r for r in md.splitlines() if r.startswith(("| LIP", "| MPC", "| Env"))]
+    assert any(r.startswith("| MPC | iteration cap | 50 | 50 |") for r in table2)
+    for r in table2:
+        cells = [c.strip() for c in r.strip("|").split("|")]
+        assert len(cells) == 6, r
+        if cells[2].endswith("≠"):
+            assert cells[5], r

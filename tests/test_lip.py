@@ -97,3 +97,52 @@ def test_bounds_helpers():
         lip.LIPParams(step_time=-1.0)
     with pytest.raises(ValueError):
         lip.LIPParams(u_f_bounds=(0.4, -0.1))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda P: lip.step(P, jnp.zeros(3), jnp.zeros(2)),
+     r"lip.step: x must have shape \(\.\.\., 4\), got \(3,\)"),
+    (lambda P: lip.step(P, jnp.zeros(4), jnp.zeros(1)),
+     r"lip.step: u must have shape \(\.\.\., 2\)"),
+    (lambda P: lip.rollout(P, jnp.zeros(4), jnp.zeros((4, 3))),
+     r"lip.rollout: us must have shape \(n, 2\)"),
+    (lambda P: lip.rollout(P, jnp.zeros((2, 4)), jnp.zeros((4, 2))),
+     r"lip.rollout: x0 must have shape \(4,\)"),
+    (lambda P: lip.velocity_violation(P, jnp.zeros(2)), r"velocity_violation: x must have"),
+    (lambda P: lip.input_violation(P, jnp.zeros((3, 1))), r"input_violation: u must have"),
+    (lambda P: lip.clip_inputs(P, jnp.zeros(3)), r"clip_inputs: u must have"),
+])
+def test_wrong_trailing_shapes_rejected(call, match):
+    with pytest.raises(ValueError, match=match):
+        call(lip.LIPParams())
+
+
+def test_array_likes_accepted():
+    params = lip.LIPParams()
+    x, u = [0.0, 0, 0.5, 0], [0.1, 0]
+    np.testing.assert_allclose(lip.step(params, x, u),
+                               lip.step(params, jnp.asarray(x), jnp.asarray(u)))
+    xs = lip.rollout(params, [0, 0, 0, 0], [[0.1, 0.0]] * 3)  # ints promoted to float
+    assert xs.shape == (4, 4) and jnp.issubdtype(xs.dtype, jnp.floating)
+    assert lip.clip_inputs(params, [1.0, 0.0]).tolist() == pytest.approx([0.4, 0.0])
+
+
+@pytest.mark.parametrize("kwargs, err", [
+    ({"com_height": math.inf}, ValueError),
+    ({"gravity": math.nan}, ValueError),
+    ({"step_time": "0.4"}, TypeError),
+    ({"v_bounds": "ab"}, TypeError),
+    ({"u_f_bounds": (0.0, 0.1, 0.2)}, TypeError),
+    ({"u_dtheta_bounds": (0.0, math.inf)}, ValueError),
+])
+def test_params_rejected(kwargs, err):
+    name = next(iter(kwargs))
+    with pytest.raises(err, match=f"LIPParams: {name}"):
+        lip.LIPParams(**kwargs)
+
+
+def test_params_coerced_and_hashable():
+    p = lip.LIPParams(v_bounds=[-0.1, 1], gravity=np.float64(9.81))
+    assert p.v_bounds == (-0.1, 1.0) and isinstance(p.v_bounds, tuple)
+    assert p == lip.LIPParams() and hash(p) == hash(lip.LIPParams())
+    assert type(p.gravity) is float and type(p.v_bounds[1]) is float

@@ -176,3 +176,39 @@ def test_contain_matches_brute_force(n_gen):
     # (the largest separation over all directions)
     out = clear & (outside > 0)
     assert np.all(val[out] <= outside[out] + 1e-3)
+
+
+_Z7 = _boxes(jnp.zeros((7, 2)), 0.1, 0.1)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: L.l_ade(_Z7, jnp.ones((3, 1, 2))), r"l_ade: t_mid must have shape \(\.\.\., 7, 2\)"),
+    (lambda: L.l_fde(_Z7, jnp.ones((6, 2))), r"l_fde: t_mid must have shape \(\.\.\., 7, 2\)"),
+    (lambda: L.l_contain(_Z7, jnp.ones((7, 3))), r"l_contain: t_mid must have shape"),
+    (lambda: L.l_ade(_boxes(jnp.zeros((4, 7, 2)), 0.1, 0.1), jnp.ones((3, 7, 2))),
+     r"l_ade: t_mid batch shape \(3,\) does not broadcast"),
+    (lambda: L.total_loss(_Z7[None], jnp.ones((1, 7, 2)), jnp.zeros((1, 16)),
+                          jnp.zeros((1, 16))),
+     r"total_loss: future must have shape \(\.\.\., 8, 2\)"),
+    (lambda: L.total_loss(_Z7[None], jnp.ones((1, 8, 2)), jnp.zeros((1, 16)),
+                          jnp.zeros((1, 15))), r"total_loss: mu and logvar must have the same"),
+    (lambda: L.total_loss(_Z7[None], jnp.ones((1, 8, 2)), jnp.zeros((1, 16)),
+                          jnp.zeros((1, 16)), end_hat=jnp.zeros((1, 3))), r"total_loss: end_hat"),
+    (lambda: L.midpoints(jnp.zeros(8)), r"midpoints: waypoints must have shape \(\.\.\., n, 2\)"),
+])
+def test_loss_shapes_checked(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_loss_weights_checked():
+    assert L.LossWeights(contain=2) == L.LossWeights(contain=2.0)
+    with pytest.raises(ValueError, match="LossWeights: kl must be a finite number >= 0"):
+        L.LossWeights(kl=-1.0)
+    with pytest.raises(ValueError, match="LossWeights: ade"):
+        L.LossWeights(ade=float("nan"))
+    with pytest.raises(TypeError, match="LossWeights: g"):
+        L.LossWeights(g="1")
+    with pytest.raises(TypeError, match="total_loss: weights must be a LossWeights"):
+        L.total_loss(_Z7[None], jnp.ones((1, 8, 2)), jnp.zeros((1, 16)), jnp.zeros((1, 16)),
+                     {"kl": 1.0})

@@ -215,3 +215,123 @@ def test_shipped_univ_reproduces_recorded_metrics():
     assert tm["ade"] <= 0.229 and tm["fde"] <= 0.52
     for b in tm["baselines"].values():
         assert tm["ade"] < b["ade"] and tm["fde"] < b["fde"]
+
+
+# -- argument checks ---------------------------------------------------------------------
+
+_PP = jax.eval_shape(init_ppn, jax.random.PRNGKey(0))
+_PE = jax.eval_shape(init_esn, jax.random.PRNGKey(0))
+_Z = jnp.zeros
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: ppn_predict(_PP, _Z((4, 4)), _Z(2), _Z(16)),
+     r"ppn_predict: past must have shape \(\.\.\., 8, 2\), got \(4, 4\)"),
+    (lambda: ppn_predict(_PP, _Z((8, 2)), _Z(3), _Z(16)), r"ppn_predict: robot_next"),
+    (lambda: ppn_predict(_PP, _Z((8, 2)), _Z(2), _Z(8)), r"ppn_predict: z must have"),
+    (lambda: ppn_predict(_PP, _Z((3, 8, 2)), _Z((2, 2)), _Z((3, 16))),
+     r"ppn_predict: the arguments must share their leading \(batch\) shape"),
+    (lambda: esn_predict(_PE, _Z(2), _Z((2, 8)), _Z(2), _Z(16)),
+     r"esn_predict: neighbor_points must have shape \(\.\.\., 8, 2\), got \(2, 8\)"),
+    (lambda: esn_predict(_PE, _Z(3), _Z((8, 2)), _Z(2), _Z(16)), r"esn_predict: goal"),
+    (lambda: esn_predict(_PE, _Z((5, 2)), _Z((5, 8, 2)), _Z((5, 2)), _Z(16)),
+     r"esn_predict: the arguments must share"),
+    (lambda: predict_neighbors(_PP, _Z((2, 3, 2, 8)), _Z((2, 3)), _Z((2, 2))),
+     r"predict_neighbors: neighbors_past must have shape \(\.\.\., n, 8, 2\)"),
+    (lambda: predict_neighbors(_PP, _Z((2, 3, 8, 2)), _Z((2, 4)), _Z((2, 2))),
+     r"predict_neighbors: neighbors_mask shape \(2, 4\) does not broadcast"),
+    (lambda: predict_neighbors(_PP, _Z((2, 3, 8, 2)), _Z((2, 3)), _Z((3, 2))),
+     r"predict_neighbors: ego_next's batch shape \(3,\)"),
+    (lambda: predict_neighbors(_PP, _Z((2, 3, 8, 2)), _Z((2, 3)), _Z((2, 2)), _Z((2, 16))),
+     r"predict_neighbors: z must have shape \(2, 3, 16\)"),
+])
+def test_network_argument_shapes_checked(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_array_likes_accepted():
+    pp = load_pretrained("ppn", "univ")
+    past = np.cumsum(np.full((8, 2), 0.3), axis=0) - 2.4
+    zl, el = ppn_predict(pp, past.tolist(), [0.1, 0.0], [0.0] * 16)
+    za, ea = ppn_predict(pp, jnp.asarray(past, jnp.float32), jnp.array([0.1, 0.0]), _Z(16))
+    np.testing.assert_allclose(zl.center, za.center)
+    np.testing.assert_allclose(el, ea)
+    ze = esn_predict(load_pretrained("esn", "univ"), [[1.0, 0.0]], [[[0.0, 0.0]] * 8],
+                     [[0.1, 0.0]], [[0.0] * 16])
+    assert ze.center.shape == (1, 7, 2)
+
+
+def test_empty_batches_give_empty_outputs():
+    pp = load_pretrained("ppn", "univ")
+    past = np.cumsum(np.full((8, 2), 0.3), axis=0) - 2.4
+    ze, _ = ppn_predict(pp, _Z((0, 8, 2)), _Z((0, 2)), _Z((0, 16)))
+    assert ze.center.shape == (0, 7, 2) and ze.generators.shape == (0, 7, 2, 4)
+    # an empty crowd: empty zonotopes and a zero neighbour sum, like a fully masked one
+    zons, pts = predict_neighbors(pp, _Z((0, 8, 2)), _Z((0,), bool), _Z(2))
+    assert zons.center.shape == (0, 7, 2) and zons.generators.shape == (0, 7, 2, 4)
+    masked = predict_neighbors(pp, jnp.asarray(np.stack([past, past + 1.0])),
+                               jnp.zeros(2, bool), jnp.array([0.1, 0.0]))[1]
+    np.testing.assert_array_equal(pts, masked)
+    assert pts.shape == (8, 2) and float(jnp.abs(pts).max()) == 0.0
+    zons, pts = predict_neighbors(pp, _Z((3, 0, 8, 2)), _Z((3, 0), bool), _Z((3, 2)))
+    assert zons.center.shape == (3, 0, 7, 2) and pts.shape == (3, 8, 2)
+
+
+def test_sample_latent_arguments():
+    assert sample_latent(jax.random.PRNGKey(0), 3).shape == (3, LATENT_DIM)
+    assert sample_latent(jax.random.PRNGKey(0), [2, 1]).shape == (2, 1, LATENT_DIM)
+    with pytest.raises(TypeError, match="sample_latent: shape must be an int or a tuple"):
+        sample_latent(jax.random.PRNGKey(0), "3")
+    with pytest.raises(TypeError, match=r"sample_latent: shape\[0\] must be an int"):
+        sample_latent(jax.random.PRNGKey(0), (2.5,))
+
+
+def test_unused_network_configs_are_not_exported():
+    import zonojax.models as M
+
+    assert not hasattr(M, "PPNConfig") and not hasattr(M, "ESNConfig")
+
+
+def test_esn_arrays_checks_neighbor_points():
+    w = fixture_windows()
+    esn_arrays(w, neighbor_points=np.zeros((len(w), 8, 2)))  # the right shape passes
+    for bad in ((len(w), 2, 8), (len(w), 7, 2), (len(w) - 1, 8, 2)):
+        with pytest.raises(ValueError, match=r"esn_arrays: neighbor_points must have shape "
+                                             rf"\({len(w)}, 8, 2\)"):
+            esn_arrays(w, neighbor_points=np.zeros(bad))
+
+
+def test_check_subset_bounds():
+    np.testing.assert_array_equal(check_subset(10), np.arange(10))  # all, each once
+    np.testing.assert_array_equal(check_subset(64), np.arange(64))
+    big = check_subset(27175)
+    assert len(big) == 64 and big[0] == 0 and big[-1] == 27174 and np.all(np.diff(big) > 0)
+    with pytest.raises(ValueError, match="check_subset: n_windows_with_neighbors must be >= 1"):
+        check_subset(0)
+    with pytest.raises(ValueError, match="check_subset: size must be an int >= 1"):
+        check_subset(10, 0)
+
+
+def test_load_pretrained_names_a_bad_file(tmp_path):
+    from flax import serialization
+
+    from zonojax.models import weights_path
+
+    (tmp_path / "esn").mkdir()
+    (tmp_path / "ppn").mkdir()
+    ppn_bytes = weights_path("ppn", "univ").read_bytes()
+    (tmp_path / "esn" / "univ.msgpack").write_bytes(ppn_bytes)  # a PPN stored as ESN
+    (tmp_path / "ppn" / "univ.msgpack").write_bytes(ppn_bytes[: len(ppn_bytes) // 2])
+    for net in ("esn", "ppn"):
+        path = tmp_path / net / "univ.msgpack"
+        with pytest.raises(ValueError, match=rf"load_pretrained: {path} is not a flax msgpack "
+                                             rf"of the {net.upper()} parameter tree"):
+            load_pretrained(net, "univ", tmp_path)
+    # right keys, wrong shapes
+    p = unfreeze(load_pretrained("ppn", "univ"))
+    p["params"]["E_ped"]["dense_0"]["kernel"] = np.zeros((3, 32), np.float32)
+    (tmp_path / "ppn" / "univ.msgpack").write_bytes(serialization.to_bytes(p))
+    with pytest.raises(ValueError, match=r"parameter shapes differ: .*E_ped.*\(3, 32\) "
+                                         r"\(expected \(16, 32\)\)"):
+        load_pretrained("ppn", "univ", tmp_path)

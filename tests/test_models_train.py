@@ -201,3 +201,87 @@ def test_cli_train_and_eval_end_to_end(tmp_path, capsys):
     # a clear error for a missing data folder
     assert main(["eval", "ppn", "--holdout", "univ", "--data-dir",
                  str(tmp_path / "nope"), "--weights-dir", str(out)]) == 2
+
+
+# -- argument checks ---------------------------------------------------------------------
+
+def _synthetic_esn(n, seed=0):
+    rng = np.random.default_rng(seed)
+    fut = np.cumsum(rng.normal(0.4, 0.1, (n, 8, 2)), axis=1).astype(np.float32)
+    return {"goal": fut[:, -1] * 1.5, "neighbor_points": rng.normal(size=(n, 8, 2)),
+            "ego_next": fut[:, 0], "future": fut}
+
+
+_TR, _VA = _synthetic_esn(64), _synthetic_esn(32, 1)
+_TINY = TrainConfig(epochs=1, batch_size=32)
+
+
+@pytest.mark.parametrize("kwargs, err, match", [
+    ({"scale_range": (1.2, 0.8, 3.0)}, TypeError, "TrainConfig: scale_range must be a pair"),
+    ({"scale_range": (1.2, 0.8)}, ValueError, "TrainConfig: scale_range must be .* low <= high"),
+    ({"scale_range": (0.0, 1.0)}, ValueError, "TrainConfig: scale_range must be .* 0 < low"),
+    ({"epochs": 2.5}, TypeError, "TrainConfig: epochs must be an int"),
+    ({"batch_size": 0}, ValueError, "TrainConfig: batch_size must be an int >= 1"),
+    ({"seed": 1.5}, TypeError, "TrainConfig: seed must be an int"),
+    ({"lr": -1.0}, ValueError, "TrainConfig: lr must be a finite number > 0"),
+    ({"lr": float("nan")}, ValueError, "TrainConfig: lr"),
+    ({"clip": 0}, ValueError, "TrainConfig: clip must be a finite number > 0"),
+    ({"lr_final_ratio": -0.1}, ValueError, "TrainConfig: lr_final_ratio"),
+    ({"prior_mean_weight": "1"}, TypeError, "TrainConfig: prior_mean_weight"),
+    ({"rotate": "yes"}, TypeError, "TrainConfig: rotate must be a bool"),
+    ({"net": "cnn"}, ValueError, "TrainConfig: net must be one of"),
+    ({"weights": 1.0}, TypeError, "TrainConfig: weights must be a LossWeights"),
+])
+def test_train_config_checked(kwargs, err, match):
+    with pytest.raises(err, match=match):
+        TrainConfig(**kwargs)
+
+
+def test_train_config_coerced_and_cards_pass():
+    from zonojax.models import default_config, load_card
+
+    c = TrainConfig(scale_range=[0.8, 1.2])
+    assert c.scale_range == (0.8, 1.2) and isinstance(c.scale_range, tuple)
+    hash(c)  # a static jit / lru_cache key
+    for net in ("ppn", "esn"):  # every shipped card's recorded config is a valid config
+        for holdout in ("eth", "hotel", "univ", "zara1", "zara2"):
+            assert TrainConfig(**load_card(net, holdout)["config"]) == default_config(net)
+
+
+@pytest.mark.parametrize("tr, va, match", [
+    ({**_TR, "goal": _TR["goal"][:10]}, _VA,
+     r"train_data\['goal'\] has 10 rows, the other arrays 64"),
+    (_TR, {**_VA, "future": _VA["future"][:, :7]},
+     r"val_data\['future'\] must have shape \(N, 8, 2\), got \(32, 7, 2\)"),
+    ({**_TR, "neighbor_points": np.swapaxes(_TR["neighbor_points"], 1, 2)}, _VA,
+     r"train_data\['neighbor_points'\] must have shape \(N, 8, 2\)"),
+    ({**_TR, "goal": _TR["goal"] * np.nan}, _VA,
+     r"train_data\['goal'\] has 64 sample\(s\) with NaN or inf \(first: row 0\)"),
+    (_TR, {**_VA, "future": np.where(np.arange(32)[:, None, None] == 5, np.inf, _VA["future"])},
+     r"val_data\['future'\] has 1 sample\(s\) with NaN or inf \(first: row 5\)"),
+])
+def test_train_rejects_bad_samples(tr, va, match):
+    with pytest.raises(ValueError, match=match):
+        train(tr, va, _TINY, log=None)
+
+
+def test_executable_cache_key_holds_the_input_shapes():
+    from zonojax.models._train import _avals
+
+    a = {"goal": jnp.zeros((10, 2)), "future": jnp.zeros((10, 8, 2))}
+    assert _avals(a) == _avals({k: v + 1 for k, v in a.items()})
+    assert _avals(a) != _avals({**a, "goal": jnp.zeros((64, 2))})
+    assert _avals(a) != _avals({**a, "goal": jnp.zeros((10, 2), jnp.float16)})
+
+
+def test_train_after_a_rejected_call_and_no_finite_epoch_raises():
+    """The audit's sequence: a call with a short ``goal`` (rejected now; it used to train on
+    clamped gathers and leave a cached executable of the wrong shapes), then a correct one;
+    then parameters that give no finite validation score raise instead of being returned."""
+    with pytest.raises(ValueError, match="train_data"):
+        train({**_TR, "goal": _TR["goal"][:10]}, _VA, _TINY, log=None)
+    res = train(_TR, _VA, _TINY, log=None)
+    assert res.best_epoch == 1 and np.isfinite(res.best_val["ade"])
+    nan_init = jax.tree_util.tree_map(lambda a: a * np.nan, res.params)
+    with pytest.raises(ValueError, match="no epoch of 1 gave a finite validation score"):
+        train(_TR, _VA, _TINY, log=None, init_params=nan_init)

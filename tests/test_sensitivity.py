@@ -129,3 +129,32 @@ def test_heatmap_values_equal_direct_solves(problem):
         want = _flat(problem.replace(ped_history=hist))
         np.testing.assert_allclose([hm["u_f"][0, j], hm["u_dtheta"][0, j],
                                     hm["clearance"][0, j]], want, atol=1e-4)
+
+
+@pytest.mark.parametrize("kwargs, err, match", [
+    ({"index": 10}, ValueError, r"heatmap: index must be in \[-P, P\) = \[-4, 4\) .* got 10"),
+    ({"index": -5}, ValueError, r"heatmap: index must be in \[-P, P\)"),
+    ({"index": 1.0}, TypeError, r"heatmap: index must be an int"),
+    ({"xs": []}, ValueError, r"heatmap: xs must be a non-empty 1-D"),
+    ({"ys": [[5.0]]}, ValueError, r"heatmap: ys must be a non-empty 1-D"),
+    ({"velocity": (1.0, 2.0, 3.0)}, ValueError, r"heatmap: velocity must have shape \(2,\)"),
+])
+def test_heatmap_arguments_checked(problem, kwargs, err, match):
+    args = {"index": 0, "xs": [1.0], "ys": [5.0], **kwargs}
+    with pytest.raises(err, match=match):
+        sens.heatmap(problem, CFG, args.pop("index"), args.pop("xs"), args.pop("ys"), **args)
+
+
+def test_scale_module_and_finite_difference_arguments_checked(problem):
+    with pytest.raises(ValueError, match=r"scale_module: net must be one of \('ppn', 'esn'\)"):
+        sens.scale_module(problem, "foo", "D_latent", 2.0)
+    with pytest.raises(ValueError, match=r"esn has no module 'D_latnt'; .*'D_latent'"):
+        sens.scale_module(problem, "esn", "D_latnt", 2.0)
+    q = sens.scale_module(problem, "esn", "D_latent", 2.0)
+    np.testing.assert_allclose(q.esn_params["params"]["D_latent"]["dense_0"]["bias"],
+                               2.0 * problem.esn_params["params"]["D_latent"]["dense_0"]["bias"])
+    for h in (0.0, -1e-3, float("nan")):
+        with pytest.raises(ValueError, match="finite_difference: h must be a finite number > 0"):
+            sens.finite_difference(lambda x: x, np.zeros(2), h)
+    with pytest.raises(ValueError, match="finite_difference: x must be non-empty"):
+        sens.finite_difference(lambda x: x, np.zeros(0))

@@ -16,12 +16,17 @@ import math
 import jax
 import jax.numpy as jnp
 
+from zonojax._checks import finite_real, real_pair, shaped
+
 
 @dataclasses.dataclass(frozen=True)
 class LIPParams:
     """LIP constants and kinematic bounds (Table II of the paper and the authors' code).
 
-    Hashable, so it can be a static argument of ``jit``.
+    Hashable, so it can be a static argument of ``jit``. ``step_time``, ``com_height`` and
+    ``gravity`` must be finite numbers > 0 (stored as floats); each ``*_bounds`` a pair of
+    finite numbers ``(low, high)`` with ``low <= high`` (stored as a tuple of floats, so a
+    list is accepted).
     """
 
     step_time: float = 0.4  # s, one dataset frame
@@ -33,12 +38,10 @@ class LIPParams:
 
     def __post_init__(self):
         for name in ("step_time", "com_height", "gravity"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"LIPParams.{name} must be positive, got {getattr(self, name)}")
+            value = finite_real("LIPParams", name, getattr(self, name), lo=0.0, strict=True)
+            object.__setattr__(self, name, value)
         for name in ("u_f_bounds", "u_dtheta_bounds", "v_bounds"):
-            lo, hi = getattr(self, name)
-            if not lo <= hi:
-                raise ValueError(f"LIPParams.{name} must be (low, high) with low <= high")
+            object.__setattr__(self, name, real_pair("LIPParams", name, getattr(self, name)))
 
     @property
     def omega(self) -> float:
@@ -54,6 +57,23 @@ class LIPParams:
         return jnp.array([self.u_f_bounds[1], self.u_dtheta_bounds[1]])
 
 
+def _array(x):
+    # lists and tuples become arrays before ``shaped`` reads their shape
+    return x if hasattr(x, "shape") else jnp.asarray(x)
+
+
+def _state(owner: str, name: str, x, batch: bool = True) -> jax.Array:
+    """``x`` as a floating array of shape ``(..., 4)`` (``(4,)`` without ``batch``)."""
+    x = shaped(f"lip.{owner}", name, _array(x), (4,), batch=batch)
+    return x.astype(jnp.result_type(x.dtype, float))
+
+
+def _inputs(owner: str, name: str, u, trailing=(2,), batch: bool = True) -> jax.Array:
+    """``u`` as a floating array of shape ``(..., 2)`` (``trailing`` without ``batch``)."""
+    u = shaped(f"lip.{owner}", name, _array(u), trailing, batch=batch)
+    return u.astype(jnp.result_type(u.dtype, float))
+
+
 def sagittal_step(params: LIPParams, v: jax.Array, u_f: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Local sagittal displacement over one step and the next velocity: ``(dx, v+)``."""
     wt = params.omega * params.step_time
@@ -63,7 +83,9 @@ def sagittal_step(params: LIPParams, v: jax.Array, u_f: jax.Array) -> tuple[jax.
 
 
 def step(params: LIPParams, x: jax.Array, u: jax.Array) -> jax.Array:
-    """One walking step. ``x: (..., 4)``, ``u: (..., 2)`` -> ``(..., 4)``."""
+    """One walking step. ``x: (..., 4)``, ``u: (..., 2)`` -> ``(..., 4)`` (array-likes
+    accepted; the batch shapes broadcast). ``ValueError`` for other trailing shapes."""
+    x, u = _state("step", "x", x), _inputs("step", "u", u)
     px, py, v, theta = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
     dx, v_next = sagittal_step(params, v, u[..., 0])
     return jnp.stack(
@@ -75,8 +97,12 @@ def step(params: LIPParams, x: jax.Array, u: jax.Array) -> jax.Array:
 def rollout(params: LIPParams, x0: jax.Array, us: jax.Array) -> jax.Array:
     """States along a plan: ``x0: (4,)``, ``us: (N, 2)`` -> ``(N + 1, 4)`` (``x0`` first).
 
-    Batch with ``jax.vmap``.
+    Batch with ``jax.vmap``; ``ValueError`` for other shapes (array-likes accepted).
     """
+    x0 = _state("rollout", "x0", x0, batch=False)
+    us = _inputs("rollout", "us", us, (None, 2), batch=False)
+    dtype = jnp.result_type(x0.dtype, us.dtype)
+    x0, us = x0.astype(dtype), us.astype(dtype)
 
     def body(x, u):
         x_next = step(params, x, u)
@@ -88,19 +114,22 @@ def rollout(params: LIPParams, x0: jax.Array, us: jax.Array) -> jax.Array:
 
 def clip_inputs(params: LIPParams, u: jax.Array) -> jax.Array:
     """Project ``u: (..., 2)`` onto the input box."""
+    u = _inputs("clip_inputs", "u", u)
     return jnp.clip(u, params.u_lower, params.u_upper)
 
 
 def input_violation(params: LIPParams, u: jax.Array) -> jax.Array:
     """Largest bound violation of ``u: (..., 2)`` (0 when inside the box); ``(...)``."""
+    u = _inputs("input_violation", "u", u)
     over = jnp.maximum(u - params.u_upper, 0.0)
     under = jnp.maximum(params.u_lower - u, 0.0)
     return jnp.max(jnp.maximum(over, under), axis=-1)
 
 
 def velocity_violation(params: LIPParams, x: jax.Array) -> jax.Array:
-    """How far ``x[..., 2]`` lies outside ``v_bounds`` (0 inside); ``(...)``."""
-    v = x[..., 2]
+    """How far ``x[..., 2]`` of states ``x: (..., 4)`` lies outside ``v_bounds`` (0 inside);
+    ``(...)``."""
+    v = _state("velocity_violation", "x", x)[..., 2]
     return jnp.maximum(jnp.maximum(v - params.v_bounds[1], params.v_bounds[0] - v), 0.0)
 
 
@@ -109,8 +138,8 @@ def validate_inputs(params: LIPParams, u) -> None:
     import numpy as np
 
     u = np.asarray(u, dtype=float)
-    if u.shape[-1] != 2:
-        raise ValueError(f"inputs must have shape (..., 2), got {u.shape}")
+    if u.ndim < 1 or u.shape[-1] != 2:
+        raise ValueError(f"lip.validate_inputs: inputs must have shape (..., 2), got {u.shape}")
     if not np.all(np.isfinite(u)):
         raise ValueError("inputs contain NaN or inf")
     bad = np.asarray(input_violation(params, jnp.asarray(u))) > 1e-12

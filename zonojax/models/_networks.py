@@ -46,13 +46,14 @@ scale^2 I)`` (the authors sampled PPN with ``scale = 1.3``).
 
 from __future__ import annotations
 
-import dataclasses
+import numbers
 from collections.abc import Sequence
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from zonojax._checks import shaped, static_int
 from zonojax.zonotope import Zonotope
 
 N_ZONOTOPES = 7
@@ -88,27 +89,49 @@ def _to_zonotopes(raw: jax.Array, velocity: jax.Array) -> Zonotope:
     return Zonotope(center, jnp.swapaxes(gens, -1, -2))
 
 
+def _array(x):
+    # lists and tuples become arrays before ``shaped`` reads their shape
+    return x if hasattr(x, "shape") else jnp.asarray(x)
+
+
+def check_batch(owner: str, arrays: dict, trailing: dict) -> dict:
+    """The arrays of ``arrays`` (name -> array-like) as jax arrays, each with the trailing
+    shape ``trailing[name]`` (see :func:`zonojax._checks.shaped`) and all with the same
+    leading (batch) shape; ``ValueError`` naming ``owner`` and the argument otherwise."""
+    out = {k: shaped(owner, k, _array(v), trailing[k]) for k, v in arrays.items()}
+    batches = {k: v.shape[:v.ndim - len(trailing[k])] for k, v in out.items()}
+    if len(set(batches.values())) > 1:
+        got = ", ".join(f"{k} {v.shape}" for k, v in out.items())
+        raise ValueError(f"{owner}: the arguments must share their leading (batch) shape, "
+                         f"got {got} (batch shapes {list(batches.values())})")
+    return out
+
+
 def observed_velocity(past: jax.Array) -> jax.Array:
     """``(..., 8, 2)`` past -> ``(..., 2)`` last observed displacement (m per 0.4 s step)."""
+    past = shaped("models.observed_velocity", "past", _array(past), (OBS_LEN, 2))
     return past[..., -1, :] - past[..., -2, :]
 
 
-def sample_latent(key: jax.Array, shape: tuple[int, ...] = (), scale: float = 1.0,
+def sample_latent(key: jax.Array, shape: int | tuple[int, ...] = (), scale: float = 1.0,
                   dtype=jnp.float32) -> jax.Array:
-    """``z ~ N(0, scale^2 I)`` of shape ``shape + (16,)``; ``scale = 0`` gives the prior mean."""
-    return scale * jax.random.normal(key, tuple(shape) + (LATENT_DIM,), dtype)
+    """``z ~ N(0, scale^2 I)`` of shape ``shape + (16,)`` (an int ``n`` means ``(n,)``);
+    ``scale = 0`` gives the prior mean."""
+    if isinstance(shape, numbers.Integral) and not isinstance(shape, bool):
+        shape = (shape,)
+    if isinstance(shape, (str, bytes)) or not isinstance(shape, Sequence):
+        raise TypeError(f"models.sample_latent: shape must be an int or a tuple of ints, "
+                        f"got {shape!r}")
+    shape = tuple(static_int("models.sample_latent", f"shape[{i}]", s, lo=0)
+                  for i, s in enumerate(shape))
+    if isinstance(scale, (str, bytes)) or (not isinstance(scale, numbers.Real)
+                                           and not hasattr(scale, "dtype")):
+        raise TypeError(f"models.sample_latent: scale must be a number, got {scale!r}")
+    return scale * jax.random.normal(key, shape + (LATENT_DIM,), dtype)
 
 
 def _reparameterize(mu, logvar, key):
     return mu + jnp.exp(0.5 * logvar) * jax.random.normal(key, mu.shape, mu.dtype)
-
-
-@dataclasses.dataclass(frozen=True)
-class PPNConfig:
-    latent_dim: int = LATENT_DIM
-    n_zonotopes: int = N_ZONOTOPES
-    n_generators: int = N_GENERATORS
-    obs_len: int = OBS_LEN
 
 
 class PPN(nn.Module):
@@ -123,7 +146,7 @@ class PPN(nn.Module):
         self.P_future = MLP((32, 16, 32, N_ZONOTOPES * (2 + 2 * N_GENERATORS)))
 
     def condition(self, past, robot_next):
-        flat = past.reshape(past.shape[:-2] + (-1,))
+        flat = past.reshape(past.shape[:-2] + (OBS_LEN * 2,))  # explicit: empty batches too
         return jnp.concatenate([self.E_ped(flat), self.E_nxt(robot_next)], axis=-1)
 
     def encode(self, cond, end):
@@ -152,13 +175,6 @@ class PPN(nn.Module):
         return self.future(cond, end_hat, vel), end_hat
 
 
-@dataclasses.dataclass(frozen=True)
-class ESNConfig:
-    latent_dim: int = LATENT_DIM
-    n_zonotopes: int = N_ZONOTOPES
-    n_generators: int = N_GENERATORS
-
-
 class ESN(nn.Module):
     """Ego-agent Social Network. Use the pure functions below rather than ``apply``."""
 
@@ -171,13 +187,13 @@ class ESN(nn.Module):
         self.D_latent = MLP((128, 64, 128, N_ZONOTOPES * (2 + 2 * N_GENERATORS)))
 
     def condition(self, goal, neighbor_points, ego_next):
-        flat = neighbor_points.reshape(neighbor_points.shape[:-2] + (-1,))
+        flat = neighbor_points.reshape(neighbor_points.shape[:-2] + (OBS_LEN * 2,))
         return jnp.concatenate(
             [self.E_goal(goal), self.E_future(flat), self.E_nxt(ego_next)], axis=-1
         )
 
     def encode(self, cond, future):
-        flat = future.reshape(future.shape[:-2] + (-1,))
+        flat = future.reshape(future.shape[:-2] + (OBS_LEN * 2,))
         mu, logvar = jnp.split(
             self.E_latent(jnp.concatenate([cond, self.E_traj(flat)], -1)), 2, -1
         )
@@ -222,8 +238,13 @@ def ppn_predict(params, past: jax.Array, robot_next: jax.Array, z: jax.Array):
     Returns:
       ``(Zonotope with center (..., 7, 2), generators (..., 7, 2, 4), end_hat (..., 2))``,
       relative to the pedestrian's current position.
+
+    Array-likes are accepted; ``ValueError`` when a trailing shape differs from the above or
+    the batch shapes ``...`` differ (an empty batch gives empty outputs).
     """
-    return PPN().apply(params, past, robot_next, z, method=PPN.predict)
+    a = check_batch("models.ppn_predict", {"past": past, "robot_next": robot_next, "z": z},
+                    {"past": (OBS_LEN, 2), "robot_next": (2,), "z": (LATENT_DIM,)})
+    return PPN().apply(params, a["past"], a["robot_next"], a["z"], method=PPN.predict)
 
 
 def esn_predict(params, goal: jax.Array, neighbor_points: jax.Array, ego_next: jax.Array,
@@ -239,5 +260,13 @@ def esn_predict(params, goal: jax.Array, neighbor_points: jax.Array, ego_next: j
       z: ``(..., 16)`` latent (zeros = prior mean).
     Returns:
       Zonotope with center ``(..., 7, 2)``, generators ``(..., 7, 2, 4)``, ego-relative.
+
+    Array-likes are accepted; ``ValueError`` when a trailing shape differs from the above or
+    the batch shapes ``...`` differ.
     """
-    return ESN().apply(params, goal, neighbor_points, ego_next, z, method=ESN.predict)
+    a = check_batch("models.esn_predict", {"goal": goal, "neighbor_points": neighbor_points,
+                                    "ego_next": ego_next, "z": z},
+                    {"goal": (2,), "neighbor_points": (OBS_LEN, 2), "ego_next": (2,),
+                     "z": (LATENT_DIM,)})
+    return ESN().apply(params, a["goal"], a["neighbor_points"], a["ego_next"], a["z"],
+                       method=ESN.predict)

@@ -41,7 +41,21 @@ def load_pretrained(name: str, holdout: str = "univ", root: str | Path | None = 
     if not path.is_file():
         raise FileNotFoundError(
             f"no weights at {path}; train them with `zonojax train {name} --holdout {holdout}`")
-    params = serialization.from_bytes(_template(name), path.read_bytes())
+    template = _template(name)
+    expected = (f"a flax msgpack of the {name.upper()} parameter tree (as written by "
+                f"save_weights / `zonojax train {name}`)")
+    try:
+        params = serialization.from_bytes(template, path.read_bytes())
+    except Exception as err:  # msgpack / flax state-dict errors do not name the file
+        raise ValueError(f"load_pretrained: {path} is not {expected}: "
+                         f"{type(err).__name__}: {err}") from err
+    got = jax.tree_util.tree_leaves_with_path(params)
+    want = jax.tree_util.tree_leaves(template)
+    bad = [f"{jax.tree_util.keystr(k)} {tuple(jnp.shape(g))} (expected {tuple(w.shape)})"
+           for (k, g), w in zip(got, want) if tuple(jnp.shape(g)) != tuple(w.shape)]
+    if bad or len(got) != len(want):
+        raise ValueError(f"load_pretrained: {path} is not {expected}: parameter shapes differ: "
+                         + "; ".join(bad[:3]) + (" ..." if len(bad) > 3 else ""))
     return jax.tree_util.tree_map(jnp.asarray, params)
 
 

@@ -26,8 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from zonojax._checks import shaped, static_int
 from zonojax.data import Windows
-from zonojax.models._networks import LATENT_DIM, ppn_predict
+from zonojax.models._networks import LATENT_DIM, OBS_LEN, _array, ppn_predict
 from zonojax.zonotope import Zonotope
 
 __all__ = [
@@ -66,8 +67,25 @@ def predict_neighbors(ppn_params, neighbors_past: jax.Array, neighbors_mask: jax
     Returns:
       ``(zonotopes, neighbor_points)``: the neighbours' predicted zonotopes, ego-relative,
       batch ``(..., K, 7)`` (masked slots are computed but meaningless), and ``(..., 8, 2)``
-      the masked sum over neighbours of ``[current position, 7 centres]``.
+      the masked sum over neighbours of ``[current position, 7 centres]`` (zeros when
+      ``K = 0``).
+
+    Array-likes are accepted. ``neighbors_mask``'s shape and ``ego_next``'s batch ``...``
+    must broadcast to ``neighbors_past``'s ``(..., K)`` and ``(...)``; ``ValueError``
+    otherwise, and for trailing shapes other than the above.
     """
+    own = "models.predict_neighbors"
+    neighbors_past = shaped(own, "neighbors_past", _array(neighbors_past), (None, OBS_LEN, 2))
+    neighbors_mask = shaped(own, "neighbors_mask", _array(neighbors_mask), (None,))
+    ego_next = shaped(own, "ego_next", _array(ego_next), (2,))
+    slots = neighbors_past.shape[:-2]  # (..., K)
+    _broadcasts_to(own, "neighbors_mask", neighbors_mask.shape, slots)
+    _broadcasts_to(own, "ego_next's batch", ego_next.shape[:-1], slots[:-1])
+    if z is not None:
+        z = shaped(own, "z", _array(z), (LATENT_DIM,))
+        if z.shape != slots + (LATENT_DIM,):
+            raise ValueError(f"{own}: z must have shape {slots + (LATENT_DIM,)} (the "
+                             f"neighbours' batch and K, then {LATENT_DIM}), got {z.shape}")
     cur = neighbors_past[..., -1, :]  # (..., K, 2)
     rel = neighbors_past - cur[..., None, :]
     robot = jnp.broadcast_to(ego_next[..., None, :], cur.shape)
@@ -78,6 +96,16 @@ def predict_neighbors(ppn_params, neighbors_past: jax.Array, neighbors_mask: jax
     pts = jnp.concatenate([cur[..., None, :], centers], axis=-2)  # (..., K, 8, 2)
     m = jnp.asarray(neighbors_mask, pts.dtype)[..., None, None]
     return Zonotope(centers, zon.generators), jnp.sum(pts * m, axis=-3)
+
+
+def _broadcasts_to(owner: str, name: str, shape: tuple, target: tuple) -> None:
+    try:
+        ok = jnp.broadcast_shapes(shape, target) == tuple(target)
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"{owner}: {name} shape {shape} does not broadcast to the "
+                         f"neighbours' {tuple(target)}")
 
 
 def neighbor_points_ground_truth(w: Windows) -> np.ndarray:
@@ -97,7 +125,12 @@ def esn_arrays(w: Windows, ppn_params=None, chunk: int = 4096,
     """ESN samples of ``w`` (windows with >= 1 neighbour are kept): ``goal (N, 2)``,
     ``ego_next (N, 2)``, ``future (N, 8, 2)``, ``neighbor_points (N, 8, 2)`` and ``window
     (N,)`` (index into ``w``). ``neighbor_points`` comes from PPN (``ppn_params``, prior
-    mean) unless given."""
+    mean) unless given, as an ``(n, 8, 2)`` array with one row per window with neighbours
+    (``n = len(w.with_neighbors())``); ``ValueError`` for another shape."""
+    if not isinstance(w, Windows):
+        raise TypeError(f"models.esn_arrays: w must be a zonojax.data.Windows, got "
+                        f"{type(w).__name__}")
+    chunk = static_int("models.esn_arrays", "chunk", chunk, lo=1)
     idx = np.flatnonzero(w.neighbors_mask.any(axis=1))
     w = w.take(idx)
     if neighbor_points is None:
@@ -113,8 +146,13 @@ def esn_arrays(w: Windows, ppn_params=None, chunk: int = 4096,
             parts.append(np.asarray(pts))
         neighbor_points = (np.concatenate(parts) if parts
                            else np.zeros((0, 8, 2), np.float32))
-    elif len(neighbor_points) != len(w):
-        raise ValueError("neighbor_points must have one row per window with neighbours")
+    else:
+        neighbor_points = np.asarray(neighbor_points)
+        want = (len(w), OBS_LEN, 2)
+        if neighbor_points.shape != want:
+            raise ValueError(f"models.esn_arrays: neighbor_points must have shape {want} "
+                             f"(one row per window with neighbours, then {OBS_LEN} points x "
+                             f"2), got {neighbor_points.shape}")
     return {
         "goal": w.goal.astype(np.float32),
         "ego_next": w.next_disp.astype(np.float32),

@@ -8,16 +8,18 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
+from zonojax._checks import finite_real, real_pair, static_int
 from zonojax.models._networks import (
     ESN,
     LATENT_DIM,
+    OBS_LEN,
     PPN,
     esn_predict,
     init_esn,
@@ -43,8 +45,16 @@ class TrainConfig:
     angle about the agent's current position (all its 2-D inputs and targets together;
     the losses and networks' outputs are rotation-equivariant, the data's headings are not
     -- each scene has its own walkways). ``prior_mean_weight``: weight of an extra
-    ``L_ADE + L_FDE`` of the prior-mean (``z = 0``) decoding, the test-time prediction. ``scale_range``: each sample is also scaled by a
-    uniform factor in this range (all distances, hence speeds; ``(1, 1)``: off).
+    ``L_ADE + L_FDE`` of the prior-mean (``z = 0``) decoding, the test-time prediction.
+    ``scale_range``: each sample is also scaled by a uniform factor in this range (all
+    distances, hence speeds; ``(1, 1)``: off).
+
+    Checked on construction: ``net`` in ``("ppn", "esn")``; ``epochs``, ``batch_size`` ints
+    >= 1, ``seed`` an int; ``lr``, ``clip`` finite > 0; ``lr_final_ratio``,
+    ``prior_mean_weight`` finite >= 0; ``rotate`` a bool; ``scale_range`` a pair ``(low,
+    high)`` with ``0 < low <= high`` (a list is stored as a tuple); ``weights`` a
+    :class:`LossWeights` (a mapping of its fields, as in a weight card's ``config``, is
+    converted). Numbers are stored as Python ints/floats, so the config stays hashable.
     """
 
     net: str = "esn"
@@ -60,17 +70,45 @@ class TrainConfig:
     weights: LossWeights = LossWeights()  # noqa: RUF009 (frozen, immutable)
 
     def __post_init__(self):
-        if self.net not in NETS:
-            raise ValueError(f"net must be one of {NETS}, got {self.net!r}")
-        if self.epochs < 1 or self.batch_size < 1:
-            raise ValueError("epochs and batch_size must be positive")
+        own = "TrainConfig"
+        if not isinstance(self.net, str) or self.net not in NETS:
+            raise ValueError(f"{own}: net must be one of {NETS}, got {self.net!r}")
+        fields = {
+            "epochs": static_int(own, "epochs", self.epochs, lo=1),
+            "batch_size": static_int(own, "batch_size", self.batch_size, lo=1),
+            "seed": static_int(own, "seed", self.seed),
+            "lr": finite_real(own, "lr", self.lr, lo=0.0, strict=True),
+            "lr_final_ratio": finite_real(own, "lr_final_ratio", self.lr_final_ratio, lo=0.0),
+            "clip": finite_real(own, "clip", self.clip, lo=0.0, strict=True),
+            "prior_mean_weight": finite_real(own, "prior_mean_weight", self.prior_mean_weight,
+                                             lo=0.0),
+            "scale_range": real_pair(own, "scale_range", self.scale_range),
+        }
+        if not fields["scale_range"][0] > 0:
+            raise ValueError(f"{own}: scale_range must be (low, high) with 0 < low <= high, "
+                             f"got {self.scale_range!r}")
+        if not isinstance(self.rotate, (bool, np.bool_)):
+            raise TypeError(f"{own}: rotate must be a bool, got {self.rotate!r}")
+        fields["rotate"] = bool(self.rotate)
+        weights = self.weights
+        if isinstance(weights, Mapping):
+            try:
+                weights = LossWeights(**weights)
+            except TypeError as err:
+                raise TypeError(f"{own}: weights: {err}") from None
+        if not isinstance(weights, LossWeights):
+            raise TypeError(f"{own}: weights must be a LossWeights, got {weights!r}")
+        fields["weights"] = weights
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
 def default_config(net: str, seed: int = 0, **overrides) -> TrainConfig:
-    """The configuration the shipped weights were trained with."""
+    """The configuration the shipped weights were trained with (``overrides``: other
+    :class:`TrainConfig` fields)."""
     if net == "ppn":
         base = {"net": "ppn", "epochs": 20, "batch_size": 1024, "lr": 3e-3,
                 "prior_mean_weight": 1.0, "weights": LossWeights(contain=1.0)}
@@ -78,7 +116,7 @@ def default_config(net: str, seed: int = 0, **overrides) -> TrainConfig:
         base = {"net": "esn", "epochs": 100, "batch_size": 512, "lr": 3e-3,
                 "prior_mean_weight": 1.0, "weights": LossWeights(contain=2.0)}
     else:
-        raise ValueError(f"net must be one of {NETS}, got {net!r}")
+        raise ValueError(f"default_config: net must be one of {NETS}, got {net!r}")
     base.update(seed=seed, **overrides)
     return TrainConfig(**base)
 
@@ -144,16 +182,61 @@ class TrainResult:
     compile_seconds: float
 
 
-def _inputs(net: str, data: dict) -> dict:
-    keys = (("past", "robot_next", "future") if net == "ppn"
-            else ("goal", "neighbor_points", "ego_next", "future"))
+_SAMPLE_SHAPES = {  # trailing shape of each sample array
+    "ppn": {"past": (OBS_LEN, 2), "robot_next": (2,), "future": (OBS_LEN, 2)},
+    "esn": {"goal": (2,), "neighbor_points": (OBS_LEN, 2), "ego_next": (2,),
+            "future": (OBS_LEN, 2)},
+}
+
+
+def _inputs(net: str, data: dict, which: str) -> dict:
+    """The ``net`` sample arrays of ``data`` as float32 jax arrays, checked: each ``(N,) +``
+    its trailing shape with one ``N``, and every value finite (``which``: ``"train_data"``
+    or ``"val_data"``, for the messages)."""
+    own = "models.train"
+    if not isinstance(data, Mapping):
+        raise TypeError(f"{own}: {which} must be a dict of sample arrays, "
+                        f"got {type(data).__name__}")
+    shapes = _SAMPLE_SHAPES[net]
+    keys = tuple(shapes)
     missing = [k for k in keys if k not in data]
     if missing:
-        raise ValueError(f"{net} samples need arrays {keys}; missing {missing}")
-    return {k: jnp.asarray(data[k], jnp.float32) for k in keys}
+        raise ValueError(f"{own}: {net} samples need arrays {keys}; {which} misses {missing}")
+    out = {}
+    for k in keys:
+        a = data[k]
+        if isinstance(a, jax.core.Tracer):
+            raise TypeError(f"{own}: {which}[{k!r}] must be concrete (train is not traceable)")
+        a = np.asarray(a, np.float32)
+        want = shapes[k]
+        if a.ndim != 1 + len(want) or a.shape[1:] != want:
+            raise ValueError(f"{own}: {which}[{k!r}] must have shape (N, "
+                             f"{', '.join(map(str, want))}), got {a.shape}")
+        out[k] = a
+    lengths = {k: len(a) for k, a in out.items()}
+    if len(set(lengths.values())) > 1:
+        common = max(set(lengths.values()), key=list(lengths.values()).count)
+        odd = [k for k, n in lengths.items() if n != common]
+        raise ValueError(f"{own}: {which}[{odd[0]!r}] has {lengths[odd[0]]} rows, the other "
+                         f"arrays {common}: every array needs one row per sample (rows: "
+                         f"{lengths})")
+    for k, a in out.items():
+        bad = ~np.isfinite(a).reshape(len(a), -1).all(axis=1) if a.size else np.zeros(0, bool)
+        if bad.any():
+            raise ValueError(f"{own}: {which}[{k!r}] has {int(bad.sum())} sample(s) with NaN "
+                             f"or inf (first: row {int(np.flatnonzero(bad)[0])})")
+        out[k] = jnp.asarray(a)
+    return out
 
 
-_EXECUTABLES: dict = {}  # compiled epochs by (config without seed, sizes)
+def _avals(tree) -> tuple:
+    """Structure, shapes and dtypes (weak types included) of a pytree: what a compiled
+    executable is specialised to."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return treedef, tuple(jax.typeof(a) for a in leaves)
+
+
+_EXECUTABLES: dict = {}  # compiled epochs by (config without seed, input shapes and dtypes)
 
 
 @functools.lru_cache(maxsize=16)
@@ -198,9 +281,16 @@ def _compiled_epoch(config: TrainConfig, n: int, bs: int):
 def train(train_data: dict, val_data: dict, config: TrainConfig,
           log: Callable[[str], None] | None = print, init_params=None) -> TrainResult:
     """Train ``config.net`` on sample dicts (``zonojax.models.ppn_arrays`` /
-    ``esn_arrays``). ``log`` gets one progress line per epoch (``None``: silent)."""
+    ``esn_arrays``). ``log`` gets one progress line per epoch (``None``: silent).
+
+    ``ValueError`` for samples of the wrong shapes (each array ``(N, ...)`` with one ``N``
+    per dict; see ``ppn_arrays`` / ``esn_arrays``) or with NaN/inf, and when no epoch gave a
+    finite validation score (training diverged: no parameters are returned, so none can be
+    saved)."""
+    if not isinstance(config, TrainConfig):
+        raise TypeError(f"models.train: config must be a TrainConfig, got {config!r}")
     net, cfg = config.net, config
-    tr, va = _inputs(net, train_data), _inputs(net, val_data)
+    tr, va = _inputs(net, train_data, "train_data"), _inputs(net, val_data, "val_data")
     n = tr["future"].shape[0]
     if n == 0:
         raise ValueError(f"no {net} training samples (the training split has no windows "
@@ -218,7 +308,7 @@ def train(train_data: dict, val_data: dict, config: TrainConfig,
     opt_state = opt.init(params)
 
     t0 = time.perf_counter()
-    cache_key = (cfg0, n, bs, va["future"].shape[0], init_params is None)
+    cache_key = (cfg0, n, bs, _avals(tr), _avals(va), _avals(params))
     compiled = _EXECUTABLES.get(cache_key)
     if compiled is None:
         compiled = epoch.lower(params, opt_state, k_run, tr, va).compile()
@@ -242,4 +332,11 @@ def train(train_data: dict, val_data: dict, config: TrainConfig,
             log(f"[{net} {e + 1:4d}/{cfg.epochs}] loss {float(loss):.4f} | {tt} | "
                 f"val ade {vade:.4f} fde {vfde:.4f}{' *' if best_epoch == e + 1 else ''} "
                 f"| {time.perf_counter() - t0:6.1f}s")
+    if best_epoch < 0:
+        last = history[-1]
+        raise ValueError(
+            f"models.train: no epoch of {cfg.epochs} gave a finite validation score (last: "
+            f"loss {last['loss']:.4g}, val ade {last['val_ade']:.4g}, fde "
+            f"{last['val_fde']:.4g}): training diverged (lr = {cfg.lr:g}: try a lower one) "
+            f"or init_params are not finite; no parameters returned")
     return TrainResult(best, best_epoch, best_val, history, time.perf_counter() - t0, compile_s)

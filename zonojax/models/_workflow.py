@@ -9,6 +9,7 @@ import time
 import jax
 import numpy as np
 
+from zonojax._checks import static_int
 from zonojax.data import load_split, resolve_data_dir
 from zonojax.models._eval import evaluate_esn, evaluate_ppn
 from zonojax.models._pretrained import load_pretrained, save_weights, weights_path
@@ -22,8 +23,21 @@ CHECK_SUBSET_SIZE = 64
 
 def check_subset(n_windows_with_neighbors: int, size: int = CHECK_SUBSET_SIZE) -> np.ndarray:
     """The fixed small subset recorded in the cards: ``size`` evenly spaced indices into a
-    test split's windows-with-neighbours (``Windows.with_neighbors()`` order)."""
-    return np.linspace(0, n_windows_with_neighbors - 1, size).round().astype(np.int64)
+    test split's windows-with-neighbours (``Windows.with_neighbors()`` order), first and
+    last included, increasing and distinct.
+
+    With fewer than ``size`` windows (``n_windows_with_neighbors < size``) the subset is
+    all of them, ``arange(n)``, each once (evenly spaced indices would repeat windows).
+    ``ValueError`` for ``n < 1`` (no windows: nothing to check) or ``size < 1``.
+    """
+    n = static_int("models.check_subset", "n_windows_with_neighbors", n_windows_with_neighbors)
+    size = static_int("models.check_subset", "size", size, lo=1)
+    if n < 1:
+        raise ValueError(f"models.check_subset: n_windows_with_neighbors must be >= 1 (the "
+                         f"subset indexes a split's windows with neighbours), got {n}")
+    if n <= size:
+        return np.arange(n, dtype=np.int64)
+    return np.linspace(0, n - 1, size).round().astype(np.int64)
 
 
 def _no_windows(split, holdout: str, data_dir, what: str) -> ValueError:

@@ -8,7 +8,9 @@ waypoints ``T: (..., 8, 2)`` and their midpoints ``T_mid,i = (T_i + T_{i+1}) / 2
 ``max(A_i p - b_i)`` is :func:`zonojax.zonotope.margin`.
 
 Every per-sample loss returns shape ``(...)`` (the batch); :func:`total_loss` averages over
-the batch. All are jit/vmap/grad-safe.
+the batch. All are jit/vmap/grad-safe. Shapes are checked (statically): ``t_mid`` must end
+in the centres' ``(n, 2)`` (``n = 7`` for the networks' outputs) and ``future`` in ``(n + 1,
+2)``, with batch shapes that broadcast against the zonotopes'; ``ValueError`` otherwise.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
+from zonojax._checks import finite_real
 from zonojax.zonotope import Zonotope, margin
 
 D1 = 0.1  # desired length of the first generator (m)
@@ -41,8 +44,49 @@ __all__ = [
 
 
 def midpoints(waypoints: jax.Array) -> jax.Array:
-    """``T_mid,i = (T_i + T_{i+1}) / 2``: ``(..., n, 2) -> (..., n - 1, 2)``."""
+    """``T_mid,i = (T_i + T_{i+1}) / 2``: ``(..., n, 2) -> (..., n - 1, 2)``, ``n >= 1``
+    (numpy in, numpy out)."""
+    shape = tuple(jnp.shape(waypoints)) if hasattr(waypoints, "shape") else None
+    if shape is None:
+        waypoints = jnp.asarray(waypoints)
+        shape = waypoints.shape
+    if len(shape) < 2 or shape[-1] != 2 or shape[-2] < 1:
+        raise ValueError(f"losses.midpoints: waypoints must have shape (..., n, 2) with "
+                         f"n >= 1, got {shape}")
     return 0.5 * (waypoints[..., 1:, :] + waypoints[..., :-1, :])
+
+
+def _array(x):
+    return x if hasattr(x, "shape") else jnp.asarray(x)
+
+
+def _zonotope(owner: str, z) -> Zonotope:
+    if not isinstance(z, Zonotope):
+        raise TypeError(f"losses.{owner}: z must be a zonojax.zonotope.Zonotope, "
+                        f"got {type(z).__name__}")
+    return z
+
+
+def _broadcast(owner: str, name: str, shape: tuple, z: Zonotope, k: int) -> None:
+    """Raise unless the batch ``shape[:-k]`` broadcasts against ``z``'s batch."""
+    try:
+        jnp.broadcast_shapes(tuple(shape[:len(shape) - k]), tuple(z.center.shape[:-2]))
+    except ValueError:
+        raise ValueError(f"losses.{owner}: {name} batch shape {tuple(shape[:len(shape) - k])} "
+                         f"does not broadcast against the zonotopes' batch "
+                         f"{tuple(z.center.shape[:-2])}") from None
+
+
+def _targets(owner: str, z, t_mid, name: str = "t_mid", extra: int = 0):
+    """``(z, t_mid)`` checked: ``t_mid (..., n + extra, 2)`` for ``n`` zonotopes per sample."""
+    z, t = _zonotope(owner, z), _array(t_mid)
+    n = z.center.shape[-2]
+    want = (n + extra, 2)
+    if t.ndim < 2 or tuple(t.shape[-2:]) != want:
+        raise ValueError(f"losses.{owner}: {name} must have shape (..., {want[0]}, 2) for "
+                         f"zonotopes of centre shape {tuple(z.center.shape)}, got {t.shape}")
+    _broadcast(owner, name, t.shape, z, 2)
+    return z, jnp.asarray(t)
 
 
 def _dist(a, b):
@@ -53,12 +97,14 @@ def _dist(a, b):
 
 
 def l_ade(z: Zonotope, t_mid: jax.Array) -> jax.Array:
-    """``L_ADE = (1/7) sum_i ||T_mid,i - c_i||`` (m)."""
+    """``L_ADE = (1/7) sum_i ||T_mid,i - c_i||`` (m); ``t_mid: (..., 7, 2)``."""
+    z, t_mid = _targets("l_ade", z, t_mid)
     return jnp.mean(_dist(z.center, t_mid), axis=-1)
 
 
 def l_fde(z: Zonotope, t_mid: jax.Array) -> jax.Array:
-    """``L_FDE = ||T_mid,7 - c_7||`` (m), the last zonotope."""
+    """``L_FDE = ||T_mid,7 - c_7||`` (m), the last zonotope; ``t_mid: (..., 7, 2)``."""
+    z, t_mid = _targets("l_fde", z, t_mid)
     return _dist(z.center[..., -1, :], t_mid[..., -1, :])
 
 
@@ -133,8 +179,9 @@ def l_contain(z: Zonotope, t_mid: jax.Array, detach_center: bool = True) -> jax.
     trades zonotope size against coverage (see :class:`LossWeights`). With
     ``detach_center`` (default) its gradient reaches the generators only: covering the
     ground truth is the generators' job, and the centres stay the ADE/FDE fit (a hinge
-    pulling the centres towards outliers costs accuracy).
+    pulling the centres towards outliers costs accuracy). ``t_mid: (..., 7, 2)``.
     """
+    z, t_mid = _targets("l_contain", z, t_mid)
     if detach_center:
         z = Zonotope(jax.lax.stop_gradient(z.center), z.generators)
     return jnp.sum(jax.nn.relu(margin(z, t_mid)), axis=-1)
@@ -146,6 +193,7 @@ class LossWeights:
     + w_g L_G + w_end L_end + w_contain L_contain`` (DESIGN §5: the paper's six are 1).
 
     ``end`` only applies to PPN (its endpoint head); ``contain`` is zonojax's addition.
+    Every field must be a finite number >= 0 (stored as a float).
     """
 
     kl: float = 1.0
@@ -158,6 +206,11 @@ class LossWeights:
     contain: float = 0.0
     d1: float = D1
     d2: float = D2
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = finite_real("LossWeights", f.name, getattr(self, f.name), lo=0.0)
+            object.__setattr__(self, f.name, value)
 
 
 def total_loss(z: Zonotope, future: jax.Array, mu: jax.Array, logvar: jax.Array,
@@ -174,7 +227,28 @@ def total_loss(z: Zonotope, future: jax.Array, mu: jax.Array, logvar: jax.Array,
       mask: optional ``(B,)`` sample weights (1 = use), e.g. for padded batches.
     Returns:
       ``(loss, terms)`` with ``terms`` a dict of batch means of each (unweighted) term.
+
+    ``ValueError`` for other shapes (e.g. 7 midpoints given for the 8 waypoints), and
+    ``TypeError`` unless ``weights`` is a :class:`LossWeights`.
     """
+    z, future = _targets("total_loss", z, future, "future", extra=1)
+    if not isinstance(weights, LossWeights):
+        raise TypeError(f"losses.total_loss: weights must be a LossWeights, "
+                        f"got {type(weights).__name__}")
+    mu, logvar = _array(mu), _array(logvar)
+    if mu.ndim < 1 or mu.shape != logvar.shape:
+        raise ValueError(f"losses.total_loss: mu and logvar must have the same shape (..., "
+                         f"latent), got {mu.shape} and {logvar.shape}")
+    _broadcast("total_loss", "mu", mu.shape, z, 1)
+    if end_hat is not None:
+        end_hat = _array(end_hat)
+        if end_hat.ndim < 1 or end_hat.shape[-1] != 2:
+            raise ValueError(f"losses.total_loss: end_hat must have shape (..., 2), "
+                             f"got {end_hat.shape}")
+        _broadcast("total_loss", "end_hat", end_hat.shape, z, 1)
+    if mask is not None:
+        mask = _array(mask)
+        _broadcast("total_loss", "mask", mask.shape, z, 0)
     t_mid = midpoints(future)
     terms = {
         "kl": l_kl(mu, logvar),

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from zonojax import mpc
+from zonojax._checks import finite_real, shaped, static_int
 
 DEFAULT_CONFIG = mpc.MPCConfig()  # the paper's defaults
 
@@ -76,10 +77,25 @@ def as_float64(tree):
         tree)
 
 
+_NETS = ("ppn", "esn")
+
+
+def _check_layer(owner: str, problem: mpc.MPCProblem, net, module) -> None:
+    """``ValueError`` unless ``(net, module)`` is one of :func:`layer_names`."""
+    if not isinstance(net, str) or net not in _NETS:
+        raise ValueError(f"sensitivity.{owner}: net must be one of {_NETS}, got {net!r}")
+    if (net, module) not in layer_names(problem):
+        valid = [m for n, m in layer_names(problem) if n == net]
+        raise ValueError(f"sensitivity.{owner}: {net} has no module {module!r}; its modules "
+                         f"(layer_names(problem)) are {valid}")
+
+
 def scale_module(problem: mpc.MPCProblem, net: str, module: str, factor) -> mpc.MPCProblem:
     """The problem with one network module's weights and biases multiplied by ``factor``
-    (``net`` is ``"ppn"`` or ``"esn"``); :func:`layer_sensitivity` is the derivative of the
-    plan w.r.t. ``factor`` at 1."""
+    (``net`` is ``"ppn"`` or ``"esn"``, ``module`` one of its modules in
+    :func:`layer_names`, else ``ValueError``); :func:`layer_sensitivity` is the derivative
+    of the plan w.r.t. ``factor`` at 1."""
+    _check_layer("scale_module", problem, net, module)
     key = f"{net}_params"
     inner = dict(getattr(problem, key)["params"])
     inner[module] = jax.tree_util.tree_map(lambda a: a * factor, inner[module])
@@ -110,6 +126,7 @@ def layer_names(problem: mpc.MPCProblem) -> list[tuple[str, str]]:
 
 
 def _layer_tangent(problem: mpc.MPCProblem, net: str, module: str) -> mpc.MPCProblem:
+    _check_layer("layer_sensitivity", problem, net, module)
     zero = jax.tree_util.tree_map(jnp.zeros_like, problem)
 
     def scaled(params):
@@ -180,7 +197,23 @@ def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,
 
     Returns a dict of ``(len(ys), len(xs))`` numpy arrays ``u_f``, ``u_dtheta``,
     ``clearance``, ``grad_norm``, ``status``.
+
+    ``index`` must be an int in ``[-P, P)`` for the problem's ``P`` pedestrian slots
+    (negative counts from the end); ``xs``/``ys`` non-empty 1-D, ``velocity`` ``(2,)``;
+    ``ValueError`` otherwise.
     """
+    own = "sensitivity.heatmap"
+    n_slots = problem.ped_history.shape[0]
+    index = static_int(own, "index", index)
+    if not -n_slots <= index < n_slots:
+        raise ValueError(f"{own}: index must be in [-P, P) = [{-n_slots}, {n_slots}) for the "
+                         f"problem's P = {n_slots} pedestrian slots, got {index}")
+    index %= n_slots
+    for name, grid in (("xs", xs), ("ys", ys)):
+        if np.ndim(grid) != 1 or np.size(grid) == 0:
+            raise ValueError(f"{own}: {name} must be a non-empty 1-D sequence of coordinates, "
+                             f"got shape {np.shape(grid)}")
+    velocity = shaped(own, "velocity", jnp.asarray(velocity), (2,), batch=False)
     vel = jnp.asarray(velocity, problem.ped_history.dtype) * 0.4
     offsets = vel * jnp.arange(-7, 1, dtype=vel.dtype)[:, None]  # (8, 2)
     gx, gy = np.meshgrid(np.asarray(xs), np.asarray(ys))
@@ -209,8 +242,15 @@ def _heatmap_points(problem, pts, offsets, config, index):
 
 
 def finite_difference(f, x, h: float = 1e-3):
-    """Central differences of ``f: R^n -> R^m`` at ``x`` (numpy), ``(m,) + x.shape``."""
+    """Central differences of ``f: R^n -> R^m`` at ``x`` (numpy), ``(m,) + x.shape``.
+
+    ``h`` must be a finite number > 0 and ``x`` non-empty (``ValueError``).
+    """
+    h = finite_real("sensitivity.finite_difference", "h", h, lo=0.0, strict=True)
     x = np.asarray(x, dtype=np.float64)
+    if x.size == 0:
+        raise ValueError(f"sensitivity.finite_difference: x must be non-empty, got shape "
+                         f"{x.shape}")
     cols = []
     for idx in np.ndindex(x.shape):
         xp, xm = x.copy(), x.copy()

@@ -132,6 +132,61 @@ def test_sgan_pedestrian_reacts_to_robot_in_its_way(shipped):
     assert float(jnp.linalg.norm(free.positions[0] - farther.positions[0])) < d
 
 
+@pytest.mark.parametrize("kw,err,match", [
+    ({"embed_dim": 0}, ValueError, "embed_dim must be an int >= 1"),
+    ({"noise_dim": 40}, ValueError, "noise_dim must be < dec_h"),
+    ({"noise_dim": 32}, ValueError, "noise_dim must be < dec_h"),
+    ({"noise_dim": -1}, ValueError, "noise_dim must be an int >= 0"),
+    ({"obs_len": -1}, ValueError, "obs_len must be an int >= 2"),
+    ({"obs_len": 1}, ValueError, "obs_len must be an int >= 2"),
+    ({"pred_len": 0}, ValueError, "pred_len"),
+    ({"enc_h": 2.0}, TypeError, "enc_h must be an int"),
+    ({"bottleneck": 0}, ValueError, "bottleneck"),
+    ({"best_k": 0}, ValueError, "best_k"),
+    ({"batch_size": 0}, ValueError, "batch_size"),
+    ({"iterations": -1}, ValueError, "iterations"),
+    ({"lr": 0.0}, ValueError, "lr must be a finite number > 0"),
+    ({"clip": float("nan")}, ValueError, "clip"),
+    ({"l2_weight": -1.0}, ValueError, "l2_weight"),
+])
+def test_sgan_config_is_validated(kw, err, match):
+    with pytest.raises(err, match="SGANConfig: " + match):
+        sg.SGANConfig(**kw)
+
+
+def test_every_shipped_card_config_passes_the_checks():
+    for holdout in SHIPPED:
+        assert sg.SGANConfig(**sg.load_card(holdout)["config"]).obs_len == 8
+
+
+@pytest.mark.parametrize("obs,mask,steps,match", [
+    (np.zeros((1, 3, 2)), np.ones(3, bool), None, r"obs must have shape .*\(8, N, 2\).*\(1, 3, 2\)"),
+    (np.zeros((3, 8, 2)), np.ones(3, bool), None, r"obs must .* time first, got \(3, 8, 2\)"),
+    (np.zeros((8, 3)), np.ones(3, bool), None, r"obs must have shape"),
+    (np.zeros((8, 3, 2)), np.ones(4, bool), None, r"mask must have shape \(N,\) = \(3,\)"),
+    (np.zeros((8, 3, 2)), np.ones(3, bool), -1, r"steps must be an int >= 1"),
+    (np.zeros((8, 3, 2)), np.ones(3, bool), 0, r"steps must be an int >= 1"),
+])
+def test_generate_checks_static_shapes(obs, mask, steps, match):
+    params = crowds.SGANParams({}, CFG)  # the checks come before any network call
+    with pytest.raises(ValueError, match="generate: " + match):
+        crowds.generate(params, obs, mask, jax.random.key(0), steps=steps)
+
+
+def test_generate_accepts_lists_and_sgan_step_wants_one_scene(random_params):
+    obs = _obs(3)
+    a = crowds.generate(random_params, obs, jnp.ones(3, bool), jax.random.key(0), steps=1)
+    b = crowds.generate(random_params, np.asarray(obs).tolist(), [True] * 3,
+                        jax.random.key(0), steps=1)
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    batch = jax.tree.map(lambda x: jnp.stack([x, x]), _state(2, 3))
+    with pytest.raises(ValueError, match="sgan_step: state must be one scene.*jax.vmap"):
+        crowds.step(random_params, batch, _robot((20.0, 20.0)), jax.random.key(0))
+    short = crowds.SGANParams({}, sg.SGANConfig(obs_len=4))
+    with pytest.raises(ValueError, match="sgan_step: params.config.obs_len must be 8"):
+        crowds.step(short, _state(2, 3), _robot((20.0, 20.0)), jax.random.key(0))
+
+
 @pytest.mark.slow
 def test_short_training_lowers_losses_on_real_data():
     from zonojax.data import read_scene, split_files

@@ -231,3 +231,102 @@ def test_replay_reproduces_file_exactly():
     assert checked > 100
     assert not np.asarray(st.mask).any()  # past the horizon nobody is present
     assert f._cache_size() == n_compiled  # no recompilation
+
+
+# ---------------------------------------------------------------- argument checks
+def _nan_history():
+    h = np.stack([_line((0, 5), (1.0, 0.0)), _line((3, 1), (0.0, 1.0))])
+    h[0, -2] = np.nan
+    return h
+
+
+def test_init_rejects_non_finite_unmasked_history_but_not_masked():
+    with pytest.raises(ValueError, match=r"crowds.init: history has non-finite .* slots \[0\]"):
+        crowds.init(_nan_history())
+    st = crowds.init(_nan_history(), mask=[False, True])  # masked slot: replaced by 0
+    assert np.all(np.isfinite(np.asarray(st.history)))
+    np.testing.assert_allclose(st.history[0], 0.0)
+    # traced inputs are not value-checked (jit keeps working; masked or not)
+    out = jax.jit(crowds.init)(jnp.asarray(_nan_history()))
+    assert out.history.shape == (2, 8, 2)
+
+
+@pytest.mark.parametrize("kw,err,match", [
+    ({"goal": np.zeros((3, 2))}, ValueError, r"crowds.init: goal must have shape \(N, 2\)"),
+    ({"speed": np.zeros(3)}, ValueError, r"crowds.init: speed must have shape \(N,\)"),
+    ({"speed": -1.0}, ValueError, r"crowds.init: speed must be finite and >= 0"),
+    ({"speed": [1.0, np.nan]}, ValueError, r"crowds.init: speed must be finite"),
+    ({"goal": [[0.0, np.inf], [1.0, 1.0]]}, ValueError, r"crowds.init: goal has non-finite"),
+    ({"mask": [True]}, ValueError, r"crowds.init: mask must be \(2,\)"),
+])
+def test_init_argument_shapes_and_values(kw, err, match):
+    h = np.stack([_line((0, 5), (1.0, 0.0)), _line((3, 1), (0.0, 1.0))])
+    with pytest.raises(err, match=match):
+        crowds.init(h, **kw)
+
+
+def test_init_accepts_shared_goal_and_scalar_speed_and_lists():
+    h = np.stack([_line((0, 5), (1.0, 0.0)), _line((3, 1), (0.0, 1.0))])
+    st = crowds.init(h.tolist(), goal=[1.0, 2.0], speed=1.0)
+    np.testing.assert_allclose(st.goal, [[1.0, 2.0], [1.0, 2.0]])
+    np.testing.assert_allclose(st.speed, [1.0, 1.0])
+
+
+@pytest.mark.parametrize("kw,err", [
+    ({"size": float("nan")}, ValueError), ({"size": 0.0}, ValueError),
+    ({"size": -3.0}, ValueError), ({"speed_std": -0.1}, ValueError),
+    ({"min_separation": float("inf")}, ValueError), ({"n_agents": 2.5}, TypeError),
+    ({"max_agents": 2}, ValueError),
+])
+def test_init_random_rejects_bad_arguments(kw, err):
+    args = {"n_agents": 3}
+    args.update(kw)
+    with pytest.raises(err, match="crowds.init_random"):
+        crowds.init_random(jax.random.key(0), **args)
+
+
+@pytest.mark.parametrize("kw,err", [
+    ({"substeps": 2.5}, TypeError), ({"substeps": 0}, ValueError),
+    ({"substeps": -1}, ValueError), ({"tau": 0.0}, ValueError),
+    ({"sigma": 0.0}, ValueError), ({"tau": float("nan")}, ValueError),
+    ({"v0": -1.0}, ValueError), ({"robot_v0": -0.5}, ValueError),
+    ({"dt_ellipse": -1.0}, ValueError), ({"fov_deg": 400.0}, ValueError),
+    ({"c_out": 1.5}, ValueError), ({"max_speed_factor": 0.0}, ValueError),
+    ({"tau": "0.5"}, TypeError),
+])
+def test_social_force_params_are_validated(kw, err):
+    with pytest.raises(err, match="SocialForceParams: " + next(iter(kw))):
+        crowds.SocialForceParams(**kw)
+    with pytest.raises(err, match="SocialForceParams"):
+        crowds.default_params("social_force", **kw)
+
+
+def test_social_force_params_still_work_as_pytree():
+    p = crowds.SocialForceParams(v0=0.0, robot_v0=0.0)  # no interaction is allowed
+    q = jax.tree.map(jnp.asarray, p)  # array leaves (not checked) rebuild fine
+    grads = jax.grad(lambda pp: pp.tau * pp.sigma)(q)
+    assert np.isclose(float(grads.tau), 0.3) and q.substeps == 4
+
+
+def test_advance_and_step_argument_checks():
+    st = crowds.init_random(jax.random.key(0), 3)
+    with pytest.raises(ValueError, match=r"crowds.advance: new_pos must have shape \(N, 2\) = "
+                                         r"\(3, 2\), got \(2,\)"):
+        crowds.advance(st, jnp.ones(2))
+    with pytest.raises(ValueError, match=r"new_pos must have shape .* got \(4, 2\)"):
+        crowds.advance(st, jnp.zeros((4, 2)))
+    moved = crowds.advance(st, np.ones((3, 2)).tolist())  # array-likes are accepted
+    np.testing.assert_allclose(moved.positions, 1.0)
+    batch = jax.tree.map(lambda x: jnp.stack([x, x]), st)
+    for name in ("constant_velocity", "social_force"):
+        with pytest.raises(ValueError, match="one scene.*jax.vmap"):
+            crowds.step(crowds.default_params(name), batch, FAR_ROBOT, jax.random.key(0))
+
+
+@pytest.mark.parametrize("bad", ["foo", ("foo", int, None, False),
+                                 crowds.CrowdModel("foo", int, None, False),
+                                 crowds.CrowdModel("", int, len, False)])
+def test_register_model_rejects_non_models(bad):
+    with pytest.raises(TypeError, match="crowds.register_model"):
+        crowds.register_model(bad)
+    assert "foo" not in crowds.model_names()

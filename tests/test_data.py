@@ -152,3 +152,71 @@ def test_data_stats_cli(tmp_path, capsys):
     rows = json.loads(out.read_text())["stats"]
     assert [r["part"] for r in rows] == ["train", "val", "test"]
     assert main(["data-stats", "--data-dir", str(tmp_path / "nope")]) == 2
+
+
+TWO_PEDS = "".join(f"{10 * t}\t{p}\t{0.4 * t}\t{float(p)}\n" for t in range(20) for p in (1, 2))
+
+
+@pytest.mark.parametrize("kw,err,match", [
+    ({"obs_len": 0}, ValueError, "obs_len must be an int >= 1, got 0"),
+    ({"obs_len": -1}, ValueError, "obs_len must be an int >= 1, got -1"),
+    ({"obs_len": 8.0}, TypeError, "obs_len must be an int"),
+    ({"pred_len": 0}, ValueError, "pred_len must be an int >= 1"),
+    ({"max_neighbors": -1}, ValueError, "max_neighbors must be an int >= 0"),
+    ({"radius": float("nan")}, ValueError, "radius must be a finite number"),
+    ({"radius": -1.0}, ValueError, "radius must be a finite number >= 0"),
+])
+def test_window_arguments_are_checked(tmp_path, kw, err, match):
+    root = _write(tmp_path, TWO_PEDS)
+    with pytest.raises(err, match="load_split: " + match):
+        data.load_split(root, "univ", "test", **kw)
+    scene = data.read_scene(root / "univ" / "test" / "scene.txt")
+    with pytest.raises(err, match="scene_windows: " + match):
+        data.scene_windows(scene, **kw)
+
+
+@pytest.mark.parametrize("step,err", [(0, ValueError), (-10, ValueError), (10.0, TypeError)])
+def test_read_scene_frame_step_is_checked(tmp_path, step, err):
+    root = _write(tmp_path, TWO_PEDS)
+    with pytest.raises(err, match="read_scene: frame_step must be an int >= 1"):
+        data.read_scene(root / "univ" / "test" / "scene.txt", frame_step=step)
+
+
+def test_concat_and_iterate_batches_arguments(tmp_path):
+    with pytest.raises(ValueError, match="concat_windows: parts must hold at least one"):
+        data.concat_windows([])
+    w = data.load_split(_write(tmp_path, TWO_PEDS), "univ", "test").windows
+    assert len(data.concat_windows([w, w])) == 2 * len(w) > 0
+    with pytest.raises(ValueError, match="other window shapes"):
+        data.concat_windows([w, data.scene_windows(data.read_scene(
+            tmp_path / "univ" / "test" / "scene.txt"), max_neighbors=2)])
+    with pytest.raises(TypeError, match="iterate_batches: batch_size must be an int"):
+        data.iterate_batches(w, 100.0)  # raised at the call, not at the first batch
+
+
+def test_huge_frames_and_ids_are_rejected_not_false_duplicates(tmp_path):
+    bad = tmp_path / "big.txt"
+    bad.write_text("0\t1\t1.0\t2.0\n1e20\t1\t1.0\t2.0\n")
+    with pytest.raises(data.DataError, match=r"big.txt:2: frame and ped_id must be integers "
+                                             r"within \+-2\*\*53"):
+        data.read_annotations(bad)
+    ok = tmp_path / "ids.txt"  # ids that collided in the old frame * 2**32 + id key
+    ok.write_text("0\t4294967296\t1.0\t2.0\n1\t0\t1.0\t2.0\n0\t-1\t0.0\t0.0\n"
+                  "-1\t4294967295\t0.0\t0.0\n")
+    assert data.read_annotations(ok).shape == (4, 4)
+
+
+def test_data_dir_that_is_a_file_or_empty(tmp_path, monkeypatch):
+    f = tmp_path / "a_file.txt"
+    f.write_text("0 1 1.0 2.0\n")
+    with pytest.raises(data.DataError, match="is not a directory"):
+        data.load_split(f, "univ", "test")
+    monkeypatch.delenv("ZONOJAX_DATA", raising=False)
+    monkeypatch.chdir(tmp_path)  # "" must not silently mean the current folder
+    with pytest.raises(data.DataError, match="no ETH/UCY data folder given"):
+        data.resolve_data_dir("")
+    monkeypatch.setenv("ZONOJAX_DATA", "")
+    with pytest.raises(data.DataError, match="no ETH/UCY data folder given"):
+        data.resolve_data_dir(None)
+    monkeypatch.setenv("ZONOJAX_DATA", str(tmp_path))
+    assert data.resolve_data_dir("") == tmp_path  # like None: the environment variable

@@ -157,3 +157,63 @@ def test_robot_step_clips_inputs():
     big = jnp.array([5.0, 3.0])
     assert np.allclose(E.robot_step(cfg, x, big),
                        lip.step(cfg.lip, x, jnp.array([0.4, math.radians(15.0)])), atol=1e-6)
+
+
+@pytest.mark.parametrize("kw,err,match", [
+    ({"wrap_margin": -7.0}, ValueError, "wrap_margin"),
+    ({"wrap_margin": -5.0}, ValueError, "wrap_margin"),
+    ({"goal": (1.0, 2.0, 3.0)}, TypeError, "goal must be a pair"),
+    ({"goal": (float("nan"), 1.0)}, ValueError, r"goal\[0\] must be a finite"),
+    ({"start_x": float("nan")}, ValueError, "start_x"),
+    ({"start_heading": float("inf")}, ValueError, "start_heading"),
+    ({"start_speed": "fast"}, TypeError, "start_speed"),
+    ({"start_y": (0.0, float("nan"))}, ValueError, r"start_y\[1\]"),
+    ({"ped_speed": (-0.5, 1.0)}, ValueError, "ped_speed"),
+    ({"n_pedestrians": 2.5}, TypeError, "n_pedestrians must be an int"),
+    ({"n_steps": 2.5}, TypeError, "n_steps must be an int"),
+    ({"max_pedestrians": 3.0}, TypeError, "max_pedestrians"),
+    ({"max_pedestrians": 2}, ValueError, "max_pedestrians"),
+    ({"arena_size": float("inf")}, ValueError, "arena_size"),
+    ({"goal_tolerance": 0.0}, ValueError, "goal_tolerance"),
+    ({"safety_distance": -0.1}, ValueError, "safety_distance"),
+    ({"history_noise": -0.1}, ValueError, "history_noise"),
+    ({"spawn_clearance": float("nan")}, ValueError, "spawn_clearance"),
+    ({"goal_distance": -1.0}, ValueError, "goal_distance"),
+    ({"lip": None}, TypeError, "lip must be a LIPParams"),
+])
+def test_every_env_config_field_is_checked(kw, err, match):
+    with pytest.raises(err, match="EnvConfig: " + match):
+        E.EnvConfig(**kw)
+
+
+def test_env_config_pairs_are_coerced_to_hashable_float_tuples():
+    cfg = E.EnvConfig(goal=[10, 10], start_y=np.array([0, 13]), ped_speed=[0.5, 1.3])
+    assert cfg.goal == (10.0, 10.0) and cfg.start_y == (0.0, 13.0)
+    assert all(type(v) is float for v in cfg.goal + cfg.start_y + cfg.ped_speed)
+    assert cfg == E.EnvConfig() and hash(cfg) == hash(E.EnvConfig())
+
+
+def test_observe_and_push_history_arguments():
+    cfg = E.EnvConfig()
+    hist = np.zeros((3, 8, 2))
+    with pytest.raises(TypeError, match="env.observe: capacity must be an int"):
+        E.observe(cfg, jnp.zeros(4), jnp.zeros((8, 2)), jnp.zeros(2), hist, np.ones(3, bool),
+                  capacity=2.7)
+    with pytest.raises(ValueError, match="env.observe: capacity must be an int >= 0"):
+        E.observe(cfg, jnp.zeros(4), jnp.zeros((8, 2)), jnp.zeros(2), hist, np.ones(3, bool),
+                  capacity=-1)
+    with pytest.raises(ValueError, match=r"env.observe: ped_mask must have shape \(3,\)"):
+        E.observe(cfg, jnp.zeros(4), jnp.zeros((8, 2)), jnp.zeros(2), hist, np.ones(4, bool))
+    with pytest.raises(ValueError, match=r"env.observe: robot must have shape \(4,\)"):
+        E.observe(cfg, jnp.zeros(3), jnp.zeros((8, 2)), jnp.zeros(2), hist, np.ones(3, bool))
+    # plain lists work like arrays
+    obs = E.observe(cfg, [1.0, 1.0, 0.0, 0.0], np.zeros((8, 2)).tolist(), [5.0, 5.0],
+                    (hist + [[[1.5, 1.0]]]).tolist(), [True, False, True], capacity=4)
+    assert obs.ped_mask.tolist() == [True, False, True, False]
+    new = E.push_history(np.zeros((8, 2)).tolist(), [1.0, 1.0])
+    np.testing.assert_array_equal(new[-1], [1.0, 1.0])
+    with pytest.raises(ValueError, match=r"env.push_history: position must have shape \(2,\)"):
+        E.push_history(np.zeros((8, 2)), [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(E.wrap_offset(cfg, [[20.0, -5.0]]), [[-18.0, 18.0]])
+    with pytest.raises(ValueError, match=r"env.wrap_offset: positions must have shape"):
+        E.wrap_offset(cfg, [1.0, 2.0, 3.0])

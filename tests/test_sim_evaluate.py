@@ -322,3 +322,101 @@ def test_esn_mpc_closed_loop_without_pedestrians_reaches_goal():
                      progress=False)
     assert np.all(r.metrics.success), r.trajectory.robot[:, -1]
     assert np.all(np.isfinite(r.trajectory.robot))
+
+
+# ---------------------------------------------------------------- argument checks (cheap)
+def _tiny_traj(status):
+    t = len(status)
+    return M.Trajectory(robot=jnp.zeros((t + 1, 4)), u=jnp.zeros((t, 2)),
+                        ped_positions=jnp.full((t + 1, 1, 2), 3.0),
+                        ped_valid=jnp.ones((t + 1, 1), bool), observed=jnp.zeros((t, 1), bool),
+                        active=jnp.ones(t, bool), status=jnp.asarray(status, jnp.int32),
+                        iterations=jnp.ones(t, jnp.int32), violation=jnp.zeros(t),
+                        cost=jnp.zeros(t), goal=jnp.array([10.0, 0.0]))
+
+
+def test_out_of_range_status_codes_are_counted_apart():
+    m = M.trial_metrics(_tiny_traj([-1, 0, 9, 1, 7]))
+    assert np.asarray(m.status_counts).tolist() == [1, 1, 0, 0, 0, 0, 0, 1]  # -1, 9 in none
+    assert int(m.status_invalid) == 2
+    b = M.batch_metrics(jax.tree.map(lambda x: jnp.stack([x, x]), _tiny_traj([-1, 0, 9, 1, 7])))
+    s = M.summarize(jax.device_get(b))
+    assert s["status_counts"][0] == 2 and s["status_invalid"] == 4
+
+
+def test_summarize_argument_checks():
+    one = M.trial_metrics(_tiny_traj([0, 0, 0]))
+    with pytest.raises(ValueError, match="summarize: metrics needs a leading trial axis"):
+        M.summarize(one)
+    two = jax.tree.map(lambda x: jnp.stack([x, x]), one)
+    with pytest.raises(ValueError, match=r"summarize: solve_time_s must have shape \(2,\)"):
+        M.summarize(two, solve_time_s=[0.01, 0.02, 0.03])
+    with pytest.raises(ValueError, match="solve_time_s must be positive finite"):
+        M.summarize(two, solve_time_s=[-0.01, 0.02])
+    with pytest.raises(ValueError, match="solve_time_s must be positive finite"):
+        M.summarize(two, solve_time_s=[0.0, 0.02])
+    s = M.summarize(two, solve_time_s=[np.nan, 0.02])  # NaN: a trial without a timed step
+    assert s["solve_time_s"]["n"] == 1 and np.isclose(s["solve_hz"]["median"], 50.0)
+    with pytest.raises(ValueError, match="trial_metrics: budget must be None or an integer"):
+        M.trial_metrics(_tiny_traj([0, 0, 0]), budget=-1)
+
+
+@pytest.mark.parametrize("kw,err,match", [
+    ({"penalties": ()}, ValueError, "penalties must be a non-empty"),
+    ({"penalties": (10.0, -1.0)}, ValueError, r"penalties\[1\]"),
+    ({"penalties": 10.0}, TypeError, "penalties must be a non-empty sequence"),
+    ({"newton_steps": 0}, ValueError, "newton_steps must be an int >= 1"),
+    ({"horizon": 0}, ValueError, "horizon must be an int >= 1"),
+    ({"horizon": -2}, ValueError, "horizon must be an int >= 1"),
+    ({"horizon": 4.0}, TypeError, "horizon must be an int"),
+    ({"radius": -0.1}, ValueError, "radius"),
+    ({"w_pos": float("nan")}, ValueError, "w_pos"),
+    ({"damping": -1.0}, ValueError, "damping"),
+    ({"tol_feas": -1.0}, ValueError, "tol_feas"),
+    ({"v_terminal": float("inf")}, ValueError, "v_terminal"),
+    ({"lip": "digit"}, TypeError, "lip must be None or a LIPParams"),
+])
+def test_cv_mpc_config_is_validated(kw, err, match):
+    with pytest.raises(err, match="CVMPCConfig: " + match):
+        V.CVMPCConfig(**kw)
+    assert V.CVMPCConfig(penalties=[1, 10]).penalties == (1.0, 10.0)
+
+
+@pytest.mark.parametrize("make", [lambda c: V.social_force_robot(capacity=c),
+                                  lambda c: V.lip_mpc_cv(capacity=c)])
+def test_planner_capacity_is_checked(make):
+    with pytest.raises(ValueError, match="capacity must be an int >= 0, got -1"):
+        make(-1)
+    with pytest.raises(TypeError, match="capacity must be an int"):
+        make(2.7)
+    assert make(None).capacity is None and make(3).capacity == 3
+
+
+@pytest.mark.parametrize("kw,err,match", [
+    ({"devices": []}, ValueError, "devices must be None"),
+    ({"n_trials": 2.0}, TypeError, "n_trials must be an int"),
+    ({"n_trials": 0}, ValueError, "n_trials must be an int >= 1"),
+    ({"chunk": 0}, ValueError, "chunk must be an int >= 1"),
+    ({"budgets": [3, 3, 3]}, ValueError, r"budgets must have shape \(n_trials,\) = \(2,\)"),
+    ({"budgets": [-1, 3]}, ValueError, "budgets must be integer step counts >= 0"),
+    ({"budgets": [1.5, 3]}, ValueError, "budgets must be integer step counts >= 0"),
+])
+def test_run_trials_argument_checks(kw, err, match):
+    args = {"n_trials": 2, "progress": False}
+    args.update(kw)
+    env = E.EnvConfig(n_pedestrians=3, n_steps=4)
+    crowd = V.CrowdModel("constant_velocity", crowds.default_params("constant_velocity"),
+                         crowds.get_model("constant_velocity").step)
+    with pytest.raises(err, match="run_trials: " + match):
+        V.run_trials(env, crowd, V.goal_tracker(), jax.random.PRNGKey(0), **args)
+
+
+def test_solve_times_needs_recorded_observations():
+    traj = jax.tree.map(lambda x: np.asarray(x)[None], _tiny_traj([0, 0, 0]))
+    res = V.Result(traj, None, None, None, 0.0, 0.0, 1)  # run_trials without recording
+    with pytest.raises(ValueError, match=r"record_observations=True"):
+        V.solve_times(PLANNER, res)
+    with pytest.raises(ValueError, match="solve_times: per_trial must be an int >= 1"):
+        V.solve_times(PLANNER, res, per_trial=0)
+    with pytest.raises(ValueError, match=r"time_planner: .*record_observations=True"):
+        V.time_planner(PLANNER, None, None, [(0, 0)])

@@ -25,11 +25,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from zonojax._checks import finite_real, static_int
+
 HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
 PARTS = ("train", "val", "test")
 ENV_VAR = "ZONOJAX_DATA"
 FRAME_STEP = 10
 DT = 0.4  # seconds between annotated frames
+_MAX_EXACT = 2.0 ** 53  # every integer up to this is a float64
 
 
 class DataError(ValueError):
@@ -136,7 +139,13 @@ class Split:
 
 
 def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
-    """The ETH/UCY root: ``data_dir``, else ``$ZONOJAX_DATA``; checked to exist."""
+    """The ETH/UCY root: ``data_dir``, else ``$ZONOJAX_DATA``; checked to be a folder.
+
+    An empty ``data_dir`` (``""``) counts as not given, like an empty ``$ZONOJAX_DATA``."""
+    if data_dir is not None and not isinstance(data_dir, (str, os.PathLike)):
+        raise TypeError(f"data folder must be a str, os.PathLike or None, got {data_dir!r}")
+    if isinstance(data_dir, str) and data_dir == "":
+        data_dir = None
     if data_dir is None:
         data_dir = os.environ.get(ENV_VAR)
         if not data_dir:
@@ -145,6 +154,11 @@ def resolve_data_dir(data_dir: str | os.PathLike | None = None) -> Path:
                 f"holding {', '.join(HOLDOUTS)} (each with train/ val/ test/ of .txt files)"
             )
     path = Path(data_dir).expanduser()
+    if path.exists() and not path.is_dir():
+        raise DataError(
+            f"ETH/UCY data folder {str(path)!r} is not a directory; expected a folder holding "
+            f"{', '.join(HOLDOUTS)}, each with train/ val/ test/ of .txt files"
+        )
     if not path.is_dir():
         raise DataError(
             f"ETH/UCY data folder {str(path)!r} does not exist; expected a folder holding "
@@ -177,8 +191,8 @@ def read_annotations(path: str | os.PathLike) -> np.ndarray:
     """Parse a ``frame ped_id x y`` file into ``(rows, 4)`` float64, validating every line.
 
     Raises ``DataError`` naming the file and line for a wrong field count, a non-number,
-    a non-finite value, a non-integer frame or id, or a duplicate ``(frame, ped_id)``.
-    Blank lines are skipped.
+    a non-finite value, a non-integer frame or id (or one beyond ``+-2**53``, where floats
+    stop holding every integer), or a duplicate ``(frame, ped_id)``. Blank lines are skipped.
     """
     path = Path(path)
     rows, lines = [], []
@@ -208,15 +222,18 @@ def read_annotations(path: str | os.PathLike) -> np.ndarray:
             raise DataError(f"{path}:{lineno}: non-finite value in {line.strip()!r}")
         if vals[0] != round(vals[0]) or vals[1] != round(vals[1]):
             raise DataError(f"{path}:{lineno}: frame and ped_id must be integers")
+        if abs(vals[0]) > _MAX_EXACT or abs(vals[1]) > _MAX_EXACT:
+            raise DataError(f"{path}:{lineno}: frame and ped_id must be integers within "
+                            f"+-2**53 (exactly representable), got {line.strip()!r}")
         rows.append(vals)
         lines.append(lineno)
     if not rows:
         raise DataError(f"{path}: no annotations")
     arr = np.asarray(rows, dtype=np.float64)
-    key = arr[:, 0].astype(np.int64) * (1 << 32) + arr[:, 1].astype(np.int64)
-    _, first, counts = np.unique(key, return_index=True, return_counts=True)
+    key = arr[:, :2].astype(np.int64)  # exact: |frame|, |ped_id| <= 2**53
+    _, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
     if np.any(counts > 1):
-        dup = np.flatnonzero(key == key[first[np.argmax(counts > 1)]])
+        dup = np.flatnonzero(np.all(key == key[first[np.argmax(counts > 1)]], axis=1))
         raise DataError(
             f"{path}:{lines[dup[1]]}: duplicate (frame, ped_id) = "
             f"({int(arr[dup[1], 0])}, {int(arr[dup[1], 1])}), first at line {lines[dup[0]]}"
@@ -225,7 +242,9 @@ def read_annotations(path: str | os.PathLike) -> np.ndarray:
 
 
 def read_scene(path: str | os.PathLike, frame_step: int = FRAME_STEP) -> Scene:
-    """Read one file into a dense :class:`Scene`."""
+    """Read one file into a dense :class:`Scene` (``frame_step``: an int ``>= 1``, the
+    video frames between consecutive annotated frames)."""
+    frame_step = static_int("read_scene", "frame_step", frame_step, lo=1)
     path = Path(path)
     arr = read_annotations(path)
     frames_raw = arr[:, 0].astype(np.int64)
@@ -256,7 +275,13 @@ def scene_windows(
     scene_index: int = 0,
     stats: WindowStats | None = None,
 ) -> Windows:
-    """All windows of one scene (see the module docstring)."""
+    """All windows of one scene (see the module docstring).
+
+    ``obs_len``, ``pred_len``: ints ``>= 1``; ``radius``: a finite number ``>= 0`` (m);
+    ``max_neighbors``, ``scene_index``: ints ``>= 0``."""
+    obs_len, pred_len, radius, max_neighbors = _window_args(
+        "scene_windows", obs_len, pred_len, radius, max_neighbors)
+    scene_index = static_int("scene_windows", "scene_index", scene_index, lo=0)
     seq = obs_len + pred_len
     pos, present = scene.positions, scene.present
     t_total, n_peds = present.shape
@@ -302,6 +327,13 @@ def scene_windows(
     return _stack(out, obs_len, pred_len, max_neighbors)
 
 
+def _window_args(owner, obs_len, pred_len, radius, max_neighbors):
+    return (static_int(owner, "obs_len", obs_len, lo=1),
+            static_int(owner, "pred_len", pred_len, lo=1),
+            finite_real(owner, "radius", radius, lo=0.0),
+            static_int(owner, "max_neighbors", max_neighbors, lo=0))
+
+
 def _stack(out: dict, obs_len: int, pred_len: int, k: int) -> Windows:
     shapes = {
         "past": (obs_len, 2), "future": (pred_len, 2), "goal": (2,), "end": (2,),
@@ -321,6 +353,18 @@ def _stack(out: dict, obs_len: int, pred_len: int, k: int) -> Windows:
 
 
 def concat_windows(parts: list[Windows]) -> Windows:
+    """One :class:`Windows` from a non-empty sequence of them (same ``obs_len``,
+    ``pred_len`` and ``max_neighbors``)."""
+    parts = list(parts)
+    if not parts:
+        raise ValueError("concat_windows: parts must hold at least one Windows, got none")
+    for i, w in enumerate(parts):
+        if not isinstance(w, Windows):
+            raise TypeError(f"concat_windows: parts[{i}] must be Windows, got "
+                            f"{type(w).__name__}")
+        if any(a.shape[1:] != b.shape[1:] for a, b in zip(w, parts[0])):
+            raise ValueError(f"concat_windows: parts[{i}] has other window shapes "
+                             f"(obs_len, pred_len or max_neighbors) than parts[0]")
     return Windows(*(np.concatenate(cols, axis=0) for cols in zip(*parts)))
 
 
@@ -336,8 +380,11 @@ def load_split(
     """Windows of every file of ``<data_dir>/<holdout>/<part>/``.
 
     ``data_dir=None`` reads ``$ZONOJAX_DATA``. See the module docstring for what a
-    window, its goal and its neighbours are.
+    window, its goal and its neighbours are. ``obs_len``, ``pred_len``: ints ``>= 1``;
+    ``radius``: a finite number ``>= 0`` (m); ``max_neighbors``: an int ``>= 0``.
     """
+    obs_len, pred_len, radius, max_neighbors = _window_args(
+        "load_split", obs_len, pred_len, radius, max_neighbors)
     files = split_files(data_dir, holdout, part)
     stats = WindowStats()
     parts, names, hashes = [], [], {}
@@ -367,9 +414,16 @@ def iterate_batches(
     shuffle: bool = True,
     drop_last: bool = False,
 ) -> Iterator[Windows]:
-    """Deterministic batches: the same ``seed`` gives the same order every time."""
-    if batch_size <= 0:
-        raise ValueError(f"batch_size must be positive, got {batch_size}")
+    """Deterministic batches: the same ``seed`` gives the same order every time
+    (``batch_size``: an int ``>= 1``; checked when called, not at the first batch)."""
+    if not isinstance(windows, Windows):
+        raise TypeError(f"iterate_batches: windows must be Windows, got "
+                        f"{type(windows).__name__}")
+    batch_size = static_int("iterate_batches", "batch_size", batch_size, lo=1)
+    return _batches(windows, batch_size, seed, shuffle, drop_last)
+
+
+def _batches(windows, batch_size, seed, shuffle, drop_last):
     n = len(windows)
     order = np.random.default_rng(seed).permutation(n) if shuffle else np.arange(n)
     stop = n - n % batch_size if drop_last else n

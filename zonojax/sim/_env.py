@@ -28,7 +28,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from zonojax._checks import finite_real, real_pair, shaped, static_int
 from zonojax.lip import LIPParams
 
 OBS_LEN = 8
@@ -64,6 +66,15 @@ class EnvConfig:
         their initial walking direction (m); with the wrap they are never reached in a trial.
       wrap_margin: the pedestrian world is the arena grown by this on every side (m).
       lip: the robot's LIP parameters.
+
+    Checked at construction: counts are ints (``n_pedestrians >= 0``, ``max_pedestrians``
+    ``None`` or ``>= n_pedestrians``, ``n_steps >= 1``); ``arena_size``, ``sensing_radius``
+    and ``goal_tolerance`` finite and ``> 0``; ``safety_distance``, ``history_noise``,
+    ``spawn_clearance``, ``goal_distance`` and ``wrap_margin`` finite and ``>= 0``;
+    ``start_x``, ``start_heading``, ``start_speed`` finite; ``goal`` a pair of finite
+    numbers, ``start_y`` and ``ped_speed`` pairs ``(low, high)`` with ``low <= high`` (and
+    ``ped_speed`` low ``>= 0``). Pairs are stored as tuples of floats (lists are accepted),
+    so the config stays hashable (a static ``jit`` argument).
     """
 
     n_pedestrians: int = 5
@@ -86,23 +97,31 @@ class EnvConfig:
     lip: LIPParams = LIPParams()
 
     def __post_init__(self):
-        if self.n_pedestrians < 0:
-            raise ValueError(f"n_pedestrians must be >= 0, got {self.n_pedestrians}")
-        if self.max_pedestrians is not None and self.max_pedestrians < self.n_pedestrians:
-            raise ValueError("max_pedestrians must be >= n_pedestrians")
-        if self.n_steps < 1:
-            raise ValueError(f"n_steps must be >= 1, got {self.n_steps}")
+        o = "EnvConfig"
+        setf = lambda name, v: object.__setattr__(self, name, v)  # frozen dataclass
+        setf("n_pedestrians", static_int(o, "n_pedestrians", self.n_pedestrians, lo=0))
+        if self.max_pedestrians is not None:
+            setf("max_pedestrians", static_int(o, "max_pedestrians", self.max_pedestrians,
+                                               lo=0))
+            if self.max_pedestrians < self.n_pedestrians:
+                raise ValueError(f"{o}: max_pedestrians must be None or >= n_pedestrians = "
+                                 f"{self.n_pedestrians}, got {self.max_pedestrians}")
+        setf("n_steps", static_int(o, "n_steps", self.n_steps, lo=1))
         for name in ("arena_size", "sensing_radius", "goal_tolerance"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"EnvConfig.{name} must be positive")
-        if not self.safety_distance >= 0:
-            raise ValueError("EnvConfig.safety_distance must be >= 0")
-        lo, hi = self.start_y
-        if not lo <= hi:
-            raise ValueError("EnvConfig.start_y must be (low, high) with low <= high")
-        lo, hi = self.ped_speed
-        if not 0 <= lo <= hi:
-            raise ValueError("EnvConfig.ped_speed must be (low, high) with 0 <= low <= high")
+            setf(name, finite_real(o, name, getattr(self, name), lo=0.0, strict=True))
+        for name in ("safety_distance", "history_noise", "spawn_clearance", "goal_distance",
+                     "wrap_margin"):
+            setf(name, finite_real(o, name, getattr(self, name), lo=0.0))
+        for name in ("start_x", "start_heading", "start_speed"):
+            setf(name, finite_real(o, name, getattr(self, name)))
+        setf("goal", _pair(o, "goal", self.goal, ordered=False))
+        setf("start_y", _pair(o, "start_y", self.start_y))
+        setf("ped_speed", _pair(o, "ped_speed", self.ped_speed))
+        if not self.ped_speed[0] >= 0:
+            raise ValueError(f"{o}: ped_speed must be (low, high) with 0 <= low <= high, got "
+                             f"{self.ped_speed}")
+        if not isinstance(self.lip, LIPParams):
+            raise TypeError(f"{o}: lip must be a LIPParams, got {type(self.lip).__name__}")
 
     @property
     def slots(self) -> int:
@@ -138,6 +157,13 @@ class Scenario(NamedTuple):
 
 
 _SPAWN_TRIES = 32
+
+
+def _pair(owner, name, value, ordered=True):
+    """``real_pair`` that also takes a numpy array of two numbers."""
+    if isinstance(value, np.ndarray):
+        value = tuple(value.tolist()) if value.ndim == 1 else value
+    return real_pair(owner, name, value, ordered=ordered)
 
 
 def reset(config: EnvConfig, key: jax.Array) -> Scenario:
@@ -184,6 +210,7 @@ def wrap_offset(config: EnvConfig, positions: jax.Array) -> jax.Array:
     Zero for points inside ``[-wrap_margin, arena_size + wrap_margin]^2``; otherwise a
     multiple of the world's side per axis.
     """
+    positions = shaped("env.wrap_offset", "positions", jnp.asarray(positions), (2,))
     lo = -config.wrap_margin
     side = config.arena_size + 2.0 * config.wrap_margin
     return -side * jnp.floor((positions - lo) / side)
@@ -236,9 +263,21 @@ def observe(config: EnvConfig, robot: jax.Array, robot_history: jax.Array, goal:
 
     ``ped_histories: (P, 8, 2)``, ``ped_mask: (P,)``. With ``capacity`` ``None`` or ``>= P``
     the slots keep the crowd's order (``ped_index = arange(P)``, padded with masked slots
-    up to ``capacity``).
+    up to ``capacity``). One trial (``jax.vmap`` for batches): ``robot (4,)``,
+    ``robot_history (8, 2)``, ``goal (2,)``; array-likes are accepted. ``capacity``: ``None``
+    or an int ``>= 0``.
     """
+    o = "env.observe"
+    robot = shaped(o, "robot", jnp.asarray(robot), (4,), batch=False)
+    robot_history = shaped(o, "robot_history", jnp.asarray(robot_history), (OBS_LEN, 2),
+                           batch=False)
+    goal = shaped(o, "goal", jnp.asarray(goal), (2,), batch=False)
+    ped_histories = shaped(o, "ped_histories", jnp.asarray(ped_histories), (None, OBS_LEN, 2),
+                           batch=False)
     p = ped_histories.shape[0]
+    ped_mask = shaped(o, "ped_mask", jnp.asarray(ped_mask), (p,), batch=False).astype(bool)
+    if capacity is not None:
+        capacity = static_int(o, "capacity", capacity, lo=0)
     dist = jnp.linalg.norm(ped_histories[:, -1] - robot[:2], axis=-1)
     sensed = ped_mask & (dist <= config.sensing_radius)
     k = p if capacity is None else int(capacity)
@@ -267,5 +306,9 @@ def robot_step(config: EnvConfig, robot: jax.Array, u: jax.Array) -> jax.Array:
 
 
 def push_history(history: jax.Array, position: jax.Array) -> jax.Array:
-    """Drop the oldest of ``history: (8, 2)`` and append ``position: (2,)``."""
+    """Drop the oldest of ``history: (8, 2)`` and append ``position: (2,)`` (array-likes
+    accepted)."""
+    o = "env.push_history"
+    history = shaped(o, "history", jnp.asarray(history), (OBS_LEN, 2), batch=False)
+    position = shaped(o, "position", jnp.asarray(position), (2,), batch=False)
     return jnp.concatenate([history[1:], position[None]], axis=0)

@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from zonojax._checks import static_int
 from zonojax.sim._env import (
     EnvConfig,
     Observation,
@@ -284,17 +285,49 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
 
     Returns a :class:`Result` with the trajectories, per-trial metrics, compile time and the
     run time (wall clock, compile excluded).
+
+    Checked up front: ``n_trials`` an int ``>= 1`` (or the scenarios' trial count),
+    ``chunk`` an int ``>= 1``, ``devices`` non-empty, ``budgets`` ``(B,)`` integers ``>= 0``.
     """
+    o = "run_trials"
+    if not isinstance(env, EnvConfig):
+        raise TypeError(f"{o}: env must be an EnvConfig, got {type(env).__name__}")
+    if not isinstance(crowd_model, CrowdModel):
+        raise TypeError(f"{o}: crowd_model must be a CrowdModel, got "
+                        f"{type(crowd_model).__name__}")
+    if not isinstance(planner, Planner):
+        raise TypeError(f"{o}: planner must be a Planner, got {type(planner).__name__}")
+    chunk = static_int(o, "chunk", chunk, lo=1)
+    devices = None if devices is None else list(devices)
+    if devices is not None and not devices:
+        raise ValueError(f"{o}: devices must be None (all visible) or a non-empty list of "
+                         f"devices, got {devices!r}")
     if scenarios is None:
         if key is None or n_trials is None:
-            raise ValueError("give either key and n_trials, or scenarios")
+            raise ValueError(f"{o}: give either key and n_trials, or scenarios")
+        n_trials = static_int(o, "n_trials", n_trials, lo=1)
+    else:
+        n_sc = int(scenarios.robot.shape[0])
+        if n_trials is not None and static_int(o, "n_trials", n_trials) != n_sc:
+            raise ValueError(f"{o}: n_trials = {n_trials} but scenarios hold {n_sc} trials "
+                             f"(leave n_trials out with scenarios)")
+        n_trials = n_sc
+        if n_trials < 1:
+            raise ValueError(f"{o}: scenarios must hold at least one trial, got {n_trials}")
+    if budgets is not None:
+        b = np.asarray(budgets)
+        if b.shape != (n_trials,):
+            raise ValueError(f"{o}: budgets must have shape (n_trials,) = ({n_trials},), got "
+                             f"{b.shape}")
+        if not np.issubdtype(b.dtype, np.number) or not np.all(
+                np.isfinite(b) & (b >= 0) & (b == np.round(b))):
+            raise ValueError(f"{o}: budgets must be integer step counts >= 0, got {b}")
+        budgets = b.astype(np.int32)
+    if scenarios is None:
         keys = trial_keys(key, n_trials)
         scenarios = reset_batch(env, keys)
     else:
-        n_trials = int(scenarios.robot.shape[0])
         keys = trial_keys(jax.random.PRNGKey(0) if key is None else key, n_trials)
-    if n_trials < 1:
-        raise ValueError("n_trials must be >= 1")
     if crowds is None:
         crowds = jax.jit(jax.vmap(crowd_from_scenario))(scenarios)
     if crowd_params is None:
@@ -405,11 +438,28 @@ def time_planner(planner: Planner, observations, carries, pairs, key=None,
 
     ``observations``/``carries``: ``(B, T, ...)`` records of :func:`run_trials` with
     ``record_observations=True``; ``pairs``: ``(M, 2)`` (trial, step) indices to time.
-    Returns ``(times (M,) s, compile_s)``; each time is the minimum over ``repeats`` calls.
+    Returns ``(times (M,) s, compile_s)``; each time is the minimum over ``repeats`` calls
+    (an int ``>= 1``).
     The single-trial ``plan`` is compiled once per planner (``compile_s`` is 0 after that).
     """
+    o = "time_planner"
+    if observations is None or carries is None:
+        raise ValueError(f"{o}: no recorded observations/carries; run the trials with "
+                         f"run_trials(..., record_observations=True)")
+    repeats = static_int(o, "repeats", repeats, lo=1)
     key = jax.random.PRNGKey(0) if key is None else key
-    pairs = np.asarray(pairs, int).reshape(-1, 2)
+    pairs = np.asarray(pairs)
+    if pairs.size and not np.issubdtype(pairs.dtype, np.integer):
+        raise TypeError(f"{o}: pairs must be integer (trial, step) indices, got dtype "
+                        f"{pairs.dtype}")
+    if pairs.size % 2:
+        raise ValueError(f"{o}: pairs must have shape (M, 2), got {pairs.shape}")
+    pairs = pairs.astype(int).reshape(-1, 2)
+    n_b, n_t = jax.tree.leaves(observations)[0].shape[:2]
+    if pairs.size and not (np.all((pairs[:, 0] >= 0) & (pairs[:, 0] < n_b))
+                           and np.all((pairs[:, 1] >= 0) & (pairs[:, 1] < n_t))):
+        raise ValueError(f"{o}: pairs must index trials in [0, {n_b}) and steps in [0, {n_t}), "
+                         f"got {pairs.tolist()[:5]}")
 
     def pick(tree, i, j):
         return jax.tree.map(lambda x: jnp.asarray(x[i, j]), tree)
@@ -438,8 +488,14 @@ def time_planner(planner: Planner, observations, carries, pairs, key=None,
 def solve_times(planner: Planner, result: Result, per_trial: int = 10, repeats: int = 1,
                 key=None) -> tuple[np.ndarray, np.ndarray, float]:
     """Per-trial median solve time from up to ``per_trial`` evenly spaced steps at which the
-    robot was still walking (:func:`time_planner`). Returns ``(median (B,), all times,
-    compile_s)``."""
+    robot was still walking (:func:`time_planner`; ``per_trial`` an int ``>= 1``). Needs a
+    ``result`` of ``run_trials(..., record_observations=True)``. Returns ``(median (B,),
+    all times, compile_s)`` (the median is NaN for a trial with no walking step)."""
+    o = "solve_times"
+    per_trial = static_int(o, "per_trial", per_trial, lo=1)
+    if result.observations is None or result.carries is None:
+        raise ValueError(f"{o}: the result has no recorded observations; run the trials with "
+                         f"run_trials(..., record_observations=True)")
     active = np.asarray(result.trajectory.active)
     pairs, owner = [], []
     for i in range(active.shape[0]):

@@ -27,8 +27,10 @@ import math
 import jax
 import jax.numpy as jnp
 
+from zonojax._checks import finite_real, static_int
 from zonojax.models import LATENT_DIM
 from zonojax.sim._evaluate import Planner, plan_info
+from zonojax.sim._evaluate_planners import check_capacity
 
 
 def _freeze_enxt(params, dp):
@@ -60,6 +62,7 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
     from zonojax import mpc
 
     config = mpc.MPCConfig() if config is None else config
+    capacity = check_capacity("esn_mpc", capacity)
     if lanes is not None:
         if not coupled:
             raise ValueError("lanes: only the coupled esn_mpc planner solves its trials as "
@@ -120,6 +123,11 @@ class CVMPCConfig:
     constraints with ``rho`` in ``penalties``, ``newton_steps`` projected Newton steps per
     penalty on the input box (Hessian by autodiff, Levenberg damping, the best of a few step
     lengths and of a few normalised projected-gradient steps); fixed iteration count, warm start from the shifted previous plan.
+
+    Checked at construction: ``horizon`` and ``newton_steps`` ints ``>= 1``; ``penalties`` a
+    non-empty sequence of finite numbers ``> 0`` (stored as a tuple of floats); ``w_pos``,
+    ``w_heading``, ``radius``, ``damping``, ``tol_feas`` finite and ``>= 0``;
+    ``v_terminal`` finite; ``lip`` ``None`` or a :class:`zonojax.lip.LIPParams`.
     """
 
     horizon: int = 4
@@ -133,6 +141,29 @@ class CVMPCConfig:
     tol_feas: float = 1e-3
     lip: object = None
 
+    def __post_init__(self):
+        from zonojax.lip import LIPParams
+
+        o = "CVMPCConfig"
+        for name in ("horizon", "newton_steps"):
+            object.__setattr__(self, name, static_int(o, name, getattr(self, name), lo=1))
+        for name in ("w_pos", "w_heading", "radius", "damping", "tol_feas"):
+            object.__setattr__(self, name, finite_real(o, name, getattr(self, name), lo=0.0))
+        object.__setattr__(self, "v_terminal", finite_real(o, "v_terminal", self.v_terminal))
+        pens = self.penalties
+        if isinstance(pens, (str, bytes)) or not hasattr(pens, "__iter__"):
+            raise TypeError(f"{o}: penalties must be a non-empty sequence of numbers > 0, got "
+                            f"{pens!r}")
+        pens = tuple(finite_real(o, f"penalties[{i}]", p, lo=0.0, strict=True)
+                     for i, p in enumerate(pens))
+        if not pens:
+            raise ValueError(f"{o}: penalties must be a non-empty sequence of numbers > 0 (no "
+                             f"penalty means no solver iterations), got ()")
+        object.__setattr__(self, "penalties", pens)
+        if self.lip is not None and not isinstance(self.lip, LIPParams):
+            raise TypeError(f"{o}: lip must be None or a LIPParams, got "
+                            f"{type(self.lip).__name__}")
+
     def lip_params(self):
         from zonojax.lip import LIPParams
 
@@ -140,7 +171,14 @@ class CVMPCConfig:
 
 
 def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Planner:
+    """LIP-MPC with constant-velocity disc predictions (:class:`CVMPCConfig`) as a planner;
+    ``capacity``: ``None`` (the whole crowd) or an int ``>= 0``."""
     from zonojax import lip as lipmod
+
+    if not isinstance(config, CVMPCConfig):
+        raise TypeError(f"lip_mpc_cv: config must be a CVMPCConfig, got "
+                        f"{type(config).__name__}")
+    capacity = check_capacity("lip_mpc_cv", capacity)
 
     lp = config.lip_params()
     n = config.horizon

@@ -13,7 +13,13 @@ import math
 import jax
 import jax.numpy as jnp
 
+from zonojax._checks import finite_real, static_int
 from zonojax.lip import LIPParams, clip_inputs
+
+
+def check_capacity(owner: str, capacity) -> int | None:
+    """A planner's ``capacity``: ``None`` (the whole crowd) or an int ``>= 0``."""
+    return None if capacity is None else static_int(owner, "capacity", capacity, lo=0)
 
 
 def _wrap_angle(a):
@@ -59,8 +65,14 @@ class SocialForceRobotConfig:
 
 def social_force_robot(config: SocialForceRobotConfig = SocialForceRobotConfig(),
                        capacity: int | None = None):
-    """The social-force robot as a :class:`Planner` (no warm start: the carry is empty)."""
+    """The social-force robot as a :class:`Planner` (no warm start: the carry is empty).
+    ``capacity``: ``None`` (the whole crowd) or an int ``>= 0``."""
     from zonojax.sim._evaluate import Planner, plan_info
+
+    if not isinstance(config, SocialForceRobotConfig):
+        raise TypeError(f"social_force_robot: config must be a SocialForceRobotConfig, got "
+                        f"{type(config).__name__}")
+    capacity = check_capacity("social_force_robot", capacity)
 
     def init(obs):
         return jnp.zeros((0,))
@@ -87,8 +99,13 @@ def social_force_robot(config: SocialForceRobotConfig = SocialForceRobotConfig()
 
 
 def goal_tracker(v0: float = 0.8, lip: LIPParams = LIPParams()):
-    """Walk straight to the goal, ignoring everybody (a sanity reference, not a baseline)."""
+    """Walk straight to the goal, ignoring everybody (a sanity reference, not a baseline).
+    ``v0``: walking speed (m/s), a finite number ``>= 0``."""
     from zonojax.sim._evaluate import Planner, plan_info
+
+    v0 = finite_real("goal_tracker", "v0", v0, lo=0.0)
+    if not isinstance(lip, LIPParams):
+        raise TypeError(f"goal_tracker: lip must be a LIPParams, got {type(lip).__name__}")
 
     def init(obs):
         return jnp.zeros((0,))

@@ -16,7 +16,10 @@ stops there and nothing after it is counted):
 * ``collision_steps``: states ``0..k`` with some pedestrian closer than ``safety_distance``;
   ``collision`` = at least one.
 * ``path_length``: sum of the robot's step lengths over steps ``1..k``.
-* ``status_counts``: planner status codes over the steps it planned (``1..k``).
+* ``status_counts``: ``(N_STATUS,)`` how often each planner status code ``0..N_STATUS-1``
+  occurred over the steps it planned (``1..k``); ``status_invalid``: how many of those
+  steps had a code outside that range (computed inside ``jit``, so counted, not raised;
+  no valid code's bucket gets them).
 * ``mean_iterations``, ``max_violation``: planner statistics over the same steps.
 """
 
@@ -73,6 +76,7 @@ class TrialMetrics(NamedTuple):
     status_counts: jax.Array
     mean_iterations: jax.Array
     max_violation: jax.Array
+    status_invalid: jax.Array
 
 
 def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
@@ -80,8 +84,15 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
     """Metrics of one trial (see the module docstring); ``jax.vmap`` for a batch.
 
     ``budget``: optional step budget ``<= T`` of this trial (replay trials have their own);
-    the trial is judged on states ``0..budget`` only, as if it had ``budget`` steps.
+    the trial is judged on states ``0..budget`` only, as if it had ``budget`` steps; an
+    integer ``>= 0`` (checked when concrete).
     """
+    if budget is not None and not isinstance(budget, jax.core.Tracer):
+        b = np.asarray(budget)
+        if b.shape != () or not np.issubdtype(b.dtype, np.number) or not (
+                np.isfinite(b) and b >= 0 and b == np.round(b)):
+            raise ValueError(f"trial_metrics: budget must be None or an integer >= 0, got "
+                             f"{budget!r}")
     n_t = traj.u.shape[0]
     budget = n_t if budget is None else jnp.minimum(budget, n_t)
     pos = traj.robot[:, :2]
@@ -102,9 +113,10 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
     seg = jnp.linalg.norm(pos[1:] - pos[:-1], axis=-1)
     path_length = jnp.sum(jnp.where(stepped[1:], seg, 0.0))
     planned = stepped[1:]  # step i (0-based) produced state i + 1
-    status = jnp.clip(traj.status, 0, N_STATUS - 1)
-    status_counts = jnp.sum(
+    status = traj.status
+    status_counts = jnp.sum(  # codes outside [0, N_STATUS) match no bucket
         (status[:, None] == jnp.arange(N_STATUS)[None, :]) & planned[:, None], axis=0)
+    status_invalid = jnp.sum(planned & ((status < 0) | (status >= N_STATUS)))
     n_planned = jnp.maximum(jnp.sum(planned), 1)
     mean_iterations = jnp.sum(jnp.where(planned, traj.iterations, 0)) / n_planned
     max_violation = jnp.max(jnp.where(planned, traj.violation, -jnp.inf), initial=-jnp.inf)
@@ -120,6 +132,7 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
         status_counts=status_counts.astype(jnp.int32),
         mean_iterations=mean_iterations,
         max_violation=max_violation,
+        status_invalid=status_invalid.astype(jnp.int32),
     )
 
 
@@ -147,12 +160,37 @@ def _quartiles(x) -> dict:
 def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
     """Aggregate per-trial metrics (numpy/JAX arrays with a leading trial axis).
 
-    ``solve_time_s``: optional ``(B,)`` per-trial median solve time (s); the frequency is its
-    reciprocal. Medians and quartiles skip non-finite values (``steps_to_goal`` is taken over
-    the successful trials only; ``min_distance`` over trials with pedestrians).
+    ``solve_time_s``: optional ``(B,)`` per-trial median solve time (s), each positive and
+    finite or NaN (a trial without a timed step); the frequency is its reciprocal. Medians
+    and quartiles skip non-finite values (``steps_to_goal`` is taken over the successful
+    trials only; ``min_distance`` over trials with pedestrians). ``status_counts`` sums the
+    trials' histograms, ``status_invalid`` their out-of-range codes.
     """
+    if not isinstance(metrics, TrialMetrics):
+        raise TypeError(f"summarize: metrics must be TrialMetrics, got "
+                        f"{type(metrics).__name__}")
     m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    if m["success"].ndim != 1:
+        raise ValueError(
+            f"summarize: metrics needs a leading trial axis (success of shape (B,)), got "
+            f"success of shape {m['success'].shape}; use batch_metrics, or "
+            f"jax.tree.map(lambda x: x[None], m) for one trial")
     n = int(m["success"].shape[0])
+    for k, v in m.items():
+        want = (n, N_STATUS) if k == "status_counts" else (n,)
+        if v.shape != want:
+            raise ValueError(f"summarize: metrics.{k} must have shape {want} (B = {n} trials), "
+                             f"got {v.shape}")
+    if solve_time_s is not None:
+        st = np.asarray(solve_time_s, float)
+        if st.shape != (n,):
+            raise ValueError(f"summarize: solve_time_s must have shape ({n},) (one per trial), "
+                             f"got {st.shape}")
+        bad = ~np.isnan(st) & ~(np.isfinite(st) & (st > 0))
+        if bad.any():
+            raise ValueError(f"summarize: solve_time_s must be positive finite seconds (NaN for "
+                             f"a trial without a timed step), got {st[bad][:5].tolist()} at "
+                             f"trials {np.flatnonzero(bad)[:5].tolist()}")
     steps = np.where(m["success"], m["steps_to_goal"], np.nan).astype(float)
     out = {
         "trials": n,
@@ -166,9 +204,9 @@ def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
         "mean_iterations": _quartiles(m["mean_iterations"]),
         "max_violation": float(np.max(m["max_violation"])) if n else None,
         "status_counts": [int(c) for c in np.sum(m["status_counts"], axis=0)],
+        "status_invalid": int(np.sum(m["status_invalid"])),
     }
     if solve_time_s is not None:
-        st = np.asarray(solve_time_s, float)
         out["solve_time_s"] = _quartiles(st)
         out["solve_hz"] = _quartiles(1.0 / st[np.isfinite(st) & (st > 0)])
     return out

@@ -21,6 +21,19 @@ _MODELS: dict[str, CrowdModel] = {}
 
 
 def register_model(model: CrowdModel) -> None:
+    """Add (or replace) ``model``, a :class:`CrowdModel` ``(name, params_type, step,
+    reactive)``, under ``model.name``."""
+    owner = "crowds.register_model"
+    if not isinstance(model, CrowdModel):
+        raise TypeError(f"{owner}: model must be a CrowdModel(name, params_type, step, "
+                        f"reactive), got {model!r}")
+    if not isinstance(model.name, str) or not model.name:
+        raise TypeError(f"{owner}: model.name must be a non-empty str, got {model.name!r}")
+    if not isinstance(model.params_type, type):
+        raise TypeError(f"{owner}: model.params_type must be a class, got "
+                        f"{model.params_type!r}")
+    if not callable(model.step):
+        raise TypeError(f"{owner}: model.step must be callable, got {model.step!r}")
     _MODELS[model.name] = model
 
 

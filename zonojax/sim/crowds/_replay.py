@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from zonojax.sim.crowds._state import DT, OBS_LEN, CrowdState, check_robot_history
+from zonojax.sim.crowds._state import DT, OBS_LEN, CrowdState, check_robot_history, check_state
 
 
 @struct.dataclass
@@ -91,5 +91,6 @@ def replay_state(params: ReplayParams, t) -> CrowdState:
 def replay_step(params: ReplayParams, state: CrowdState, robot_history, key) -> CrowdState:
     """Advance to the next recorded frame (ignores the robot and ``key``)."""
     del key
+    check_state("crowds.replay_step", state)
     check_robot_history(robot_history)
     return replay_state(params, state.t + 1)

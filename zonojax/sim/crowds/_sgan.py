@@ -41,7 +41,14 @@ import numpy as np
 import optax
 from flax import serialization, struct
 
-from zonojax.sim.crowds._state import CrowdState, advance, check_robot_history
+from zonojax._checks import finite_real, static_int
+from zonojax.sim.crowds._state import (
+    OBS_LEN,
+    CrowdState,
+    advance,
+    check_robot_history,
+    check_state,
+)
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[2] / "weights" / "sgan"
 BUCKETS = (4, 8, 16, 32, 64)
@@ -49,7 +56,15 @@ BUCKETS = (4, 8, 16, 32, 64)
 
 @dataclasses.dataclass(frozen=True)
 class SGANConfig:
-    """Network widths and training settings (defaults: our compact SGAN)."""
+    """Network widths and training settings (defaults: our compact SGAN).
+
+    Checked at construction: ``obs_len >= 2`` (the decoder starts from the last observed
+    displacement), ``pred_len``, the widths ``embed_dim``, ``enc_h``, ``dec_h``, ``mlp_dim``,
+    ``bottleneck``, ``disc_h``, ``best_k`` and ``batch_size`` ints ``>= 1``; ``noise_dim`` an
+    int with ``0 <= noise_dim < dec_h`` (the decoder's initial state is the context of width
+    ``dec_h - noise_dim`` concatenated with the noise); ``iterations`` an int ``>= 0``;
+    ``seed`` an int; ``l2_weight >= 0``, ``lr > 0`` and ``clip > 0`` finite numbers.
+    """
 
     obs_len: int = 8
     pred_len: int = 12
@@ -67,6 +82,21 @@ class SGANConfig:
     iterations: int = 3000
     clip: float = 1.5
     seed: int = 0
+
+    def __post_init__(self):
+        o = "SGANConfig"
+        ints = {"obs_len": 2, "pred_len": 1, "embed_dim": 1, "enc_h": 1, "dec_h": 1,
+                "mlp_dim": 1, "bottleneck": 1, "noise_dim": 0, "disc_h": 1, "best_k": 1,
+                "batch_size": 1, "iterations": 0, "seed": None}
+        for name, lo in ints.items():
+            object.__setattr__(self, name, static_int(o, name, getattr(self, name), lo=lo))
+        if not self.noise_dim < self.dec_h:
+            raise ValueError(f"{o}: noise_dim must be < dec_h (the decoder state is the "
+                             f"context, width dec_h - noise_dim, plus the noise), got "
+                             f"noise_dim={self.noise_dim}, dec_h={self.dec_h}")
+        for name, strict in (("l2_weight", False), ("lr", True), ("clip", True)):
+            object.__setattr__(self, name, finite_real(o, name, getattr(self, name), lo=0.0,
+                                                       strict=strict))
 
 
 def _rel(x):
@@ -184,6 +214,8 @@ class SGANParams:
 
 def init_sgan(key, cfg: SGANConfig = SGANConfig()):
     """Fresh ``(generator_vars, discriminator_vars)``."""
+    if not isinstance(cfg, SGANConfig):
+        raise TypeError(f"init_sgan: cfg must be an SGANConfig, got {type(cfg).__name__}")
     return _init_sgan(key, cfg)
 
 
@@ -198,8 +230,25 @@ def _init_sgan(key, cfg):
 
 
 def generate(params: SGANParams, obs, mask, key, steps: int | None = None):
-    """Sample future positions: ``obs (obs_len, N, 2)`` m -> ``(steps, N, 2)`` m."""
+    """Sample future positions: ``obs (obs_len, N, 2)`` m (time first; lists accepted),
+    ``mask (N,)`` bool -> ``(steps, N, 2)`` m (``steps``: an int ``>= 1``, default
+    ``pred_len``). One scene: ``jax.vmap`` for batches."""
+    if not isinstance(params, SGANParams):
+        raise TypeError(f"generate: params must be SGANParams, got {type(params).__name__}")
     cfg = params.config
+    obs = jnp.asarray(obs)
+    if obs.ndim != 3 or obs.shape[0] != cfg.obs_len or obs.shape[2] != 2:
+        raise ValueError(f"generate: obs must have shape (obs_len, N, 2) = ({cfg.obs_len}, N, "
+                         f"2), time first, got {obs.shape}")
+    if not jnp.issubdtype(obs.dtype, jnp.floating):
+        obs = obs.astype(jnp.result_type(float))
+    mask = jnp.asarray(mask)
+    if mask.shape != (obs.shape[1],):
+        raise ValueError(f"generate: mask must have shape (N,) = ({obs.shape[1]},), got "
+                         f"{mask.shape}")
+    mask = mask.astype(bool)
+    if steps is not None:
+        steps = static_int("generate", "steps", steps, lo=1)
     z = jax.random.normal(key, (obs.shape[1], cfg.noise_dim), obs.dtype)
     rel = Generator(cfg).apply(params.generator, obs, mask, z, steps)
     return obs[-1] + jnp.cumsum(rel, axis=0)
@@ -209,6 +258,10 @@ def sgan_step(params: SGANParams, state: CrowdState, robot_history, key) -> Crow
     """One 0.4 s step: every pedestrian's next position is the generator's first predicted
     displacement from its last 8 positions, pooled over all pedestrians *and the robot*
     (an extra, always-present agent); fresh noise each step."""
+    check_state("crowds.sgan_step", state)
+    if params.config.obs_len != OBS_LEN:
+        raise ValueError(f"crowds.sgan_step: params.config.obs_len must be {OBS_LEN} (the crowd "
+                         f"state's history), got {params.config.obs_len}")
     rh = check_robot_history(robot_history).astype(state.history.dtype)
     hist = jnp.concatenate([state.history, rh[None]], 0)  # (N + 1, 8, 2)
     mask = jnp.concatenate([state.mask, jnp.ones((1,), bool)])

@@ -6,11 +6,14 @@ Both share ``step(params, state, robot_history, key) -> state`` (one 0.4 s step,
 
 from __future__ import annotations
 
+import numbers
+
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from zonojax.sim.crowds._state import DT, CrowdState, advance, check_robot_history
+from zonojax._checks import finite_real, static_int
+from zonojax.sim.crowds._state import DT, CrowdState, advance, check_robot_history, check_state
 
 
 # ---------------------------------------------------------------- constant velocity
@@ -22,6 +25,7 @@ def constant_velocity_step(params: ConstantVelocityParams, state: CrowdState, ro
                            key) -> CrowdState:
     """Each pedestrian moves by its last observed displacement ``h[-1] - h[-2]``."""
     del params, key
+    check_state("crowds.constant_velocity_step", state)
     check_robot_history(robot_history)
     h = state.history
     return advance(state, h[:, -1] + (h[:, -1] - h[:, -2]))
@@ -42,6 +46,12 @@ class SocialForceParams:
     potential, moving at the constant velocity of its last history step during the step.
     ``substeps`` explicit Euler sub-steps per 0.4 s step (semi-implicit: velocity first).
     Near its goal a pedestrian's desired speed drops to ``distance / tau`` (it stops there).
+
+    Ranges (checked at construction for Python/numpy numbers; array or traced leaves, as
+    ``jax`` transformations rebuild the pytree with, are not checked): ``tau > 0`` s,
+    ``v0 >= 0`` m^2/s^2 (0: no interaction), ``sigma > 0`` m, ``dt_ellipse >= 0`` s,
+    ``0 <= fov_deg <= 360``, ``0 <= c_out <= 1``, ``max_speed_factor > 0``,
+    ``robot_v0 >= 0``, ``substeps`` an int ``>= 1``.
     """
 
     tau: float = 0.5
@@ -53,6 +63,26 @@ class SocialForceParams:
     max_speed_factor: float = 1.3
     robot_v0: float = 2.1
     substeps: int = struct.field(pytree_node=False, default=4)
+
+    def __post_init__(self):
+        static_int("SocialForceParams", "substeps", self.substeps, lo=1)
+        for name, lo, strict, hi in _SF_RANGES:
+            value = getattr(self, name)
+            if isinstance(value, (bool, str, bytes, complex)):
+                raise TypeError(f"SocialForceParams: {name} must be a finite number, got "
+                                f"{value!r}")
+            if isinstance(value, numbers.Real):  # not arrays/tracers/pytree placeholders
+                finite_real("SocialForceParams", name, value, lo=lo, strict=strict)
+                if hi is not None and not value <= hi:
+                    raise ValueError(f"SocialForceParams: {name} must be a finite number in "
+                                     f"[{lo}, {hi}], got {value!r}")
+
+
+# (field, lower bound, strict, upper bound)
+_SF_RANGES = (("tau", 0.0, True, None), ("v0", 0.0, False, None), ("sigma", 0.0, True, None),
+              ("dt_ellipse", 0.0, False, None), ("fov_deg", 0.0, False, 360.0),
+              ("c_out", 0.0, False, 1.0), ("max_speed_factor", 0.0, True, None),
+              ("robot_v0", 0.0, False, None))
 
 def _safe_norm(x, eps=1e-12):
     return jnp.sqrt(jnp.sum(x * x, axis=-1) + eps)
@@ -83,8 +113,8 @@ def social_force_step(params: SocialForceParams, state: CrowdState, robot_histor
     """One 0.4 s step of the social force model (deterministic; ``key`` unused)."""
     del key
     p = params
+    n = check_state("crowds.social_force_step", state)
     rh = check_robot_history(robot_history)
-    n = state.mask.shape[0]
     dt = DT / p.substeps
     r_vel = (rh[-1] - rh[-2]) / DT
     mask = state.mask

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
+
+from zonojax._checks import finite_real, static_int
 
 DT = 0.4
 OBS_LEN = 8
@@ -49,35 +52,95 @@ class CrowdState:
         return self.mask.shape[-1]
 
 
+def _concrete(*xs) -> bool:
+    """True when none of ``xs`` is a tracer (value checks run only then)."""
+    return not any(isinstance(x, jax.core.Tracer) for x in xs)
+
+
+def _bad_slots(ok: np.ndarray) -> str:
+    idx = np.flatnonzero(~ok)
+    return str(idx[:10].tolist())[:-1] + (", ...]" if idx.size > 10 else "]")
+
+
+def check_state(owner: str, state) -> int:
+    """Static shape check of one scene's :class:`CrowdState`; returns ``N``."""
+    if not isinstance(state, CrowdState):
+        raise TypeError(f"{owner}: state must be a CrowdState, got {type(state).__name__}")
+    shape = tuple(jnp.shape(state.history))
+    if len(shape) != 3 or shape[1:] != (OBS_LEN, 2):
+        hint = (" (a batch of scenes: jax.vmap the step over the leading axes)"
+                if len(shape) > 3 and shape[-2:] == (OBS_LEN, 2) else "")
+        raise ValueError(f"{owner}: state must be one scene, history (N, {OBS_LEN}, 2), got "
+                         f"{shape}{hint}")
+    n = shape[0]
+    for name, want in (("velocity", (n, 2)), ("goal", (n, 2)), ("speed", (n,)),
+                       ("mask", (n,)), ("t", ())):
+        got = tuple(jnp.shape(getattr(state, name)))
+        if got != want:
+            raise ValueError(f"{owner}: state.{name} must have shape {want} (N = {n}), got {got}")
+    return n
+
+
 def init(history, mask=None, goal=None, speed=None) -> CrowdState:
     """A crowd state from observed histories.
 
     Args:
-      history: ``(N, 8, 2)`` m world positions, oldest first (non-finite entries of masked
-        slots are replaced by 0).
+      history: ``(N, 8, 2)`` m world positions, oldest first. Non-finite entries are allowed
+        only in masked slots (they are replaced by 0); a non-finite entry of an unmasked slot
+        raises ``ValueError`` (checked when the inputs are concrete, not under ``jit``/``vmap``).
       mask: ``(N,)`` bool, default all true.
-      goal: ``(N, 2)`` m destinations; default: 20 m ahead along the last velocity (or the
-        current position for a pedestrian at rest).
-      speed: ``(N,)`` or scalar m/s preferred speed; default the last step's speed, or
-        ``DEFAULT_SPEED`` where that is below 0.1 m/s.
+      goal: ``(N, 2)`` (or ``(2,)`` for all) m destinations; default: 20 m ahead along the last
+        velocity (or the current position for a pedestrian at rest).
+      speed: ``(N,)`` or scalar m/s preferred speed, finite and ``>= 0`` for unmasked slots;
+        default the last step's speed, or ``DEFAULT_SPEED`` where that is below 0.1 m/s.
     """
     history = jnp.asarray(history)
     if history.ndim != 3 or history.shape[1:] != (OBS_LEN, 2):
-        raise ValueError(f"history must be (N, {OBS_LEN}, 2), got {history.shape}")
+        raise ValueError(f"crowds.init: history must be (N, {OBS_LEN}, 2), got {history.shape}")
+    if not jnp.issubdtype(history.dtype, jnp.floating):
+        history = history.astype(jnp.result_type(float))
     n = history.shape[0]
     mask = jnp.ones((n,), bool) if mask is None else jnp.asarray(mask, bool)
     if mask.shape != (n,):
-        raise ValueError(f"mask must be ({n},), got {mask.shape}")
+        raise ValueError(f"crowds.init: mask must be ({n},), got {mask.shape}")
+    check = _concrete(history, mask)
+    if check:
+        m = np.asarray(mask)
+        ok = np.isfinite(np.asarray(history)).all(axis=(1, 2)) | ~m
+        if not ok.all():
+            raise ValueError(f"crowds.init: history has non-finite entries in unmasked slots "
+                             f"{_bad_slots(ok)}; only masked slots may hold NaN/inf")
     history = jnp.where(mask[:, None, None] & jnp.isfinite(history), history, 0.0)
     velocity = (history[:, -1] - history[:, -2]) / DT
     vnorm = jnp.linalg.norm(velocity, axis=-1)
     if goal is None:
         heading = velocity / jnp.maximum(vnorm, 1e-9)[:, None]
         goal = history[:, -1] + jnp.where((vnorm > 0.1)[:, None], 20.0 * heading, 0.0)
-    goal = jnp.broadcast_to(jnp.asarray(goal, history.dtype), (n, 2))
+    else:
+        goal = jnp.asarray(goal, history.dtype)
+        if goal.shape not in ((2,), (1, 2), (n, 2)):
+            raise ValueError(f"crowds.init: goal must have shape (N, 2) = ({n}, 2) (or (2,) "
+                             f"for all), got {goal.shape}")
+        if check and _concrete(goal):
+            ok = np.isfinite(np.broadcast_to(np.asarray(goal), (n, 2))).all(-1) | ~m
+            if not ok.all():
+                raise ValueError(f"crowds.init: goal has non-finite entries in unmasked slots "
+                                 f"{_bad_slots(ok)}")
+    goal = jnp.broadcast_to(goal, (n, 2))
     if speed is None:
         speed = jnp.where(vnorm > 0.1, vnorm, DEFAULT_SPEED)
-    speed = jnp.broadcast_to(jnp.asarray(speed, history.dtype), (n,))
+    else:
+        speed = jnp.asarray(speed, history.dtype)
+        if speed.shape not in ((), (1,), (n,)):
+            raise ValueError(f"crowds.init: speed must have shape (N,) = ({n},) or be a "
+                             f"scalar, got {speed.shape}")
+        if check and _concrete(speed):
+            v = np.broadcast_to(np.asarray(speed), (n,))
+            ok = (np.isfinite(v) & (v >= 0)) | ~m
+            if not ok.all():
+                raise ValueError(f"crowds.init: speed must be finite and >= 0 m/s for unmasked "
+                                 f"slots; bad slots {_bad_slots(ok)}")
+    speed = jnp.broadcast_to(speed, (n,))
     return CrowdState(history, velocity, goal, speed, mask, jnp.zeros((), jnp.int32))
 
 
@@ -89,10 +152,21 @@ def init_random(key, n_agents: int, max_agents: int | None = None, size: float =
     (``speed_mean``, ``speed_std``, clipped to [0.5, 1.8] m/s) towards a uniform random goal in
     the square; its 8-step history is that straight line extrapolated backwards. Slots beyond
     ``n_agents`` (up to ``max_agents``) are masked. ``min_separation`` pushes apart starting
-    points closer than that (by re-drawing once from a jittered grid)."""
-    max_agents = n_agents if max_agents is None else max_agents
-    if not 0 <= n_agents <= max_agents:
-        raise ValueError(f"need 0 <= n_agents <= max_agents, got {n_agents}, {max_agents}")
+    points closer than that (by re-drawing once from a jittered grid).
+
+    ``n_agents``, ``max_agents``: ints, ``0 <= n_agents <= max_agents``; ``size`` a finite
+    number > 0; ``speed_mean`` finite; ``speed_std`` and ``min_separation`` finite, >= 0."""
+    owner = "crowds.init_random"
+    n_agents = static_int(owner, "n_agents", n_agents, lo=0)
+    max_agents = n_agents if max_agents is None else static_int(owner, "max_agents",
+                                                                 max_agents, lo=0)
+    if not n_agents <= max_agents:
+        raise ValueError(f"{owner}: need 0 <= n_agents <= max_agents, got {n_agents}, "
+                         f"{max_agents}")
+    size = finite_real(owner, "size", size, lo=0.0, strict=True)
+    speed_mean = finite_real(owner, "speed_mean", speed_mean)
+    speed_std = finite_real(owner, "speed_std", speed_std, lo=0.0)
+    min_separation = finite_real(owner, "min_separation", min_separation, lo=0.0)
     k_grid, k_jit, k_goal, k_speed = jax.random.split(key, 4)
     # jittered grid cells guarantee a minimum separation without rejection sampling
     g = int(jnp.ceil(jnp.sqrt(max(max_agents, 1))))
@@ -113,6 +187,11 @@ def init_random(key, n_agents: int, max_agents: int | None = None, size: float =
 
 def advance(state: CrowdState, new_pos) -> CrowdState:
     """Append ``new_pos`` ``(N, 2)`` to the histories (masked slots keep their place)."""
+    n = check_state("crowds.advance", state)
+    new_pos = jnp.asarray(new_pos)
+    if new_pos.shape != (n, 2):
+        raise ValueError(f"crowds.advance: new_pos must have shape (N, 2) = ({n}, 2), got "
+                         f"{new_pos.shape}")
     new_pos = jnp.where(state.mask[:, None], new_pos, state.positions)
     history = jnp.concatenate([state.history[:, 1:], new_pos[:, None]], axis=1)
     velocity = jnp.where(state.mask[:, None], (new_pos - state.positions) / DT, 0.0)
@@ -120,6 +199,7 @@ def advance(state: CrowdState, new_pos) -> CrowdState:
 
 
 def check_robot_history(robot_history) -> jax.Array:
+    """``robot_history`` as an ``(8, 2)`` array (lists accepted), else ``ValueError``."""
     robot_history = jnp.asarray(robot_history)
     if robot_history.shape != (OBS_LEN, 2):
         raise ValueError(f"robot_history must be ({OBS_LEN}, 2) world metres, got "

@@ -141,3 +141,174 @@ def test_alip_placement_height_argument():
     c = alip_placement(CFG, 0.05, 0.3, 0.25, 0.5, 1.0)
     np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-6)
     assert not np.allclose(np.array(a), np.array(c))
+
+
+# --- argument checks (plain Python at construction / before any compilation) ---
+
+
+@pytest.mark.parametrize(
+    "kw,err,match",
+    [
+        ({"com_height": 0.0}, ValueError, "ControllerConfig: com_height"),
+        ({"step_time": 0.0}, ValueError, "ControllerConfig: step_time"),
+        ({"step_time": -0.4}, ValueError, "ControllerConfig: step_time"),
+        ({"pelvis_height": float("nan")}, ValueError, "ControllerConfig: pelvis_height"),
+        ({"max_step": 0.0}, ValueError, "ControllerConfig: max_step"),
+        ({"step_width": -0.1}, ValueError, "ControllerConfig: step_width"),
+        ({"swing_height": -0.01}, ValueError, "ControllerConfig: swing_height"),
+        ({"stand_com_ahead": float("inf")}, ValueError, "ControllerConfig: stand_com_ahead"),
+        ({"swing_xy_end": 0.0}, ValueError, "ControllerConfig: swing_xy_end"),
+        ({"swing_z_end": 1.5}, ValueError, r"ControllerConfig: swing_z_end must be a phase"),
+        ({"kp": (800.0, 400.0)}, ValueError, r"ControllerConfig: kp must hold 6 gains"),
+        ({"kd": (1.0,) * 7}, ValueError, r"ControllerConfig: kd must hold 6 gains"),
+        ({"kd_torso": (60.0, 60.0)}, ValueError, r"ControllerConfig: kd_torso must hold 3"),
+        ({"kp": 800.0}, TypeError, r"ControllerConfig: kp must be a sequence"),
+        ({"kp": (800.0,) * 5 + (-1.0,)}, ValueError, r"ControllerConfig: kp\[5\]"),
+        ({"kp_stance_ankle": -20.0}, ValueError, "ControllerConfig: kp_stance_ankle"),
+        ({"gravity_comp": "1"}, TypeError, "ControllerConfig: gravity_comp"),
+        ({"k_vel_int": -0.3}, ValueError, "ControllerConfig: k_vel_int"),
+        ({"ik_iterations": 0}, ValueError, "ControllerConfig: ik_iterations"),
+        ({"ik_iterations": 2.0}, TypeError, "ControllerConfig: ik_iterations"),
+        ({"omega_measured": 1}, TypeError, "ControllerConfig: omega_measured"),
+    ],
+)
+def test_controller_config_fields_are_checked(kw, err, match):
+    with pytest.raises(err, match=match):
+        ControllerConfig(**kw)
+
+
+def test_controller_config_stores_hashable_tuples():
+    c = ControllerConfig(kp=[800, 400, 800, 800, 1000, 600], kd=np.full(6, 10.0))
+    assert c.kp == CFG.kp and c.kd == (10.0,) * 6
+    hash(c)  # a static jit argument: a list field would make it unhashable
+    assert ControllerConfig() == CFG
+
+
+@pytest.mark.parametrize("height", [0.0, -0.9, float("nan"), jnp.float32(0.0)])
+def test_alip_placement_rejects_bad_concrete_height(height):
+    with pytest.raises(ValueError, match="alip_placement: height"):
+        alip_placement(CFG, 0.0, 0.3, 0.2, 0.5, height=height)
+
+
+def test_alip_placement_traced_height_is_not_checked():
+    f = jax.jit(lambda h: alip_placement(CFG, 0.05, 0.3, 0.25, 0.5, h)[0])
+    np.testing.assert_allclose(f(1.0), alip_placement(CFG, 0.05, 0.3, 0.25, 0.5, 1.0)[0],
+                               rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "kw,err,match",
+    [
+        ({"log_every": 0}, ValueError, "TrialConfig: log_every must be an int >= 1"),
+        ({"log_every": 2.5}, TypeError, "TrialConfig: log_every"),
+        ({"push_window": (4.0, 1.0)}, ValueError, "TrialConfig: push_window"),
+        ({"push_window": (-1.0, 2.0)}, ValueError, "TrialConfig: push_window"),
+        ({"push_window": 3.0}, TypeError, "TrialConfig: push_window"),
+        ({"v_lead": -5}, ValueError, "TrialConfig: v_lead"),
+        ({"v_lead": 1.5}, TypeError, "TrialConfig: v_lead"),
+        ({"pos_noise": -0.01}, ValueError, "TrialConfig: pos_noise"),
+        ({"yaw_noise": float("nan")}, ValueError, "TrialConfig: yaw_noise"),
+        ({"vel_noise": -1.0}, ValueError, "TrialConfig: vel_noise"),
+        ({"push_force": float("inf")}, ValueError, "TrialConfig: push_force"),
+        ({"push_duration": -0.1}, ValueError, "TrialConfig: push_duration"),
+        ({"k_pos": -1.0}, ValueError, "TrialConfig: k_pos"),
+        ({"k_cross": float("nan")}, ValueError, "TrialConfig: k_cross"),
+        ({"v_corr_max": -0.2}, ValueError, "TrialConfig: v_corr_max"),
+        ({"k_lat": -0.5}, ValueError, "TrialConfig: k_lat"),
+        ({"v_lat_max": -0.1}, ValueError, "TrialConfig: v_lat_max"),
+        ({"lead_in": "yes"}, TypeError, "TrialConfig: lead_in"),
+        ({"fall_height": -0.6}, ValueError, "TrialConfig: fall_height"),
+        ({"fall_tilt": 0.0}, ValueError, "TrialConfig: fall_tilt"),
+    ],
+)
+def test_trial_config_fields_are_checked(kw, err, match):
+    with pytest.raises(err, match=match):
+        TrialConfig(**kw)
+
+
+def test_trial_config_accepts_what_the_cli_builds():
+    tc = TrialConfig(push_force=0.0, lead_in=False, push_window=[1, 4])
+    assert tc.push_window == (1.0, 4.0) and tc.lead_in is False
+    hash(tc)
+    assert TrialConfig() == TrialConfig(push_window=(1.0, 4.0))
+
+
+@pytest.mark.parametrize(
+    "kw,err,match",
+    [
+        ({"v": 2.0}, ValueError, r"default_plans: v must be within params.v_bounds"),
+        ({"v": -0.5}, ValueError, r"default_plans: v must be within"),
+        ({"v": float("nan")}, ValueError, r"default_plans: v must be a finite"),
+        ({"max_turn": math.radians(20.0)}, ValueError, "default_plans: max_turn"),
+        ({"max_turn": -0.1}, ValueError, "default_plans: max_turn"),
+        ({"trials": -1}, ValueError, "default_plans: trials must be an int >= 1"),
+        ({"trials": 0}, ValueError, "default_plans: trials"),
+        ({"steps": -1}, ValueError, "default_plans: steps must be an int >= 1"),
+        ({"steps": 0}, ValueError, "default_plans: steps"),
+        ({"steps": 2.0}, TypeError, "default_plans: steps"),
+        # a LIP whose foot may not go behind the CoM far enough for the 4-step ramp
+        ({"params": LIPParams(u_f_bounds=(-0.01, 0.4))}, ValueError, r"u_f_bounds"),
+        ({"params": None}, TypeError, "default_plans: params"),
+    ],
+)
+def test_default_plans_rejects_out_of_range_arguments(kw, err, match):
+    args = {"trials": 1, "steps": 8}
+    args.update(kw)
+    with pytest.raises(err, match=match):
+        default_plans(jax.random.PRNGKey(0), **args)
+
+
+@pytest.mark.parametrize("v", [1.0, 0.5, -0.1])
+def test_default_plans_respect_the_lip_bounds(v):
+    """The docstring's promise: states and inputs within ``LIPParams``' bounds, up to the
+    bounds themselves (``v`` at ``v_bounds``' ends, turns of 15 degrees)."""
+    params = LIPParams()
+    plans = np.asarray(default_plans(jax.random.PRNGKey(3), 6, 16, v=v, params=params))
+    assert plans.shape == (6, 17, 4)
+    lo, hi = params.v_bounds
+    assert plans[..., 2].min() >= lo - 1e-5 and plans[..., 2].max() <= hi + 1e-5
+    np.testing.assert_allclose(plans[:, 4:, 2], v, atol=1e-5)  # the ramp, then v
+    dth = np.diff(plans[..., 3], axis=1)
+    assert np.abs(dth).max() <= math.radians(15.0) + 1e-6
+    np.testing.assert_allclose(dth[:, :4], 0.0, atol=1e-7)  # 4 straight steps first
+
+
+def test_run_trials_rejects_bad_plans_before_compiling(sim, monkeypatch):
+    from zonojax.fullorder import _sim
+
+    def no_sim(*a, **k):
+        raise AssertionError("simulated")
+
+    monkeypatch.setattr(_sim, "_run_c", no_sim)  # the checks must come before any of it
+    monkeypatch.setattr(_sim, "_run_mjx", no_sim)
+    bad = np.zeros((1, 3, 4), np.float32)
+    bad[0, 1, 0] = np.nan
+    with pytest.raises(ValueError, match=r"run_trials: plans must be finite.*\[0, 1, 0\]"):
+        run_trials(sim, bad, progress=False)
+    bad[0, 1, 0] = np.inf
+    with pytest.raises(ValueError, match="run_trials: plans must be finite"):
+        run_trials(sim, bad, backend="mjx", progress=False)
+    with pytest.raises(ValueError, match=r"trials >= 1.*got \(0, 3, 4\)"):
+        run_trials(sim, np.zeros((0, 3, 4)), progress=False)
+    with pytest.raises(ValueError, match="run_trials: plans must have shape"):
+        run_trials(sim, np.zeros((1, 1, 4)), progress=False)
+    with pytest.raises(TypeError, match="run_trials: tc must be a TrialConfig"):
+        run_trials(sim, np.zeros((1, 3, 4)), tc={"log_every": 0}, progress=False)
+
+
+@pytest.mark.parametrize(
+    "args,err,match",
+    [
+        ((-1.0,), ValueError, "run_standing: seconds must be a finite number > 0"),
+        ((0.0,), ValueError, "run_standing: seconds"),
+        ((float("inf"),), ValueError, "run_standing: seconds"),
+        ((1e-4,), ValueError, "run_standing: seconds must be at least one physics step"),
+        ((1.0, (0.0, 0.1, 40.0)), ValueError, "run_standing: push must be 4 numbers"),
+        ((1.0, 40.0), TypeError, "run_standing: push must be a sequence"),
+        ((1.0, (0.0, -0.1, 40.0, 0.0)), ValueError, r"run_standing: push duration"),
+        ((1.0, (0.0, 0.1, float("nan"), 0.0)), ValueError, r"run_standing: push\[2\]"),
+    ],
+)
+def test_run_standing_rejects_bad_arguments(sim, args, err, match):
+    with pytest.raises(err, match=match):
+        run_standing(sim, *args)

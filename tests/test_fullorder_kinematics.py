@@ -146,3 +146,49 @@ def test_ik_vmap_grad_no_nan(legs):
         targets[0]
     )
     assert bool(jnp.all(jnp.isfinite(g)))
+
+
+
+Z3, Z5, Z6, I3 = jnp.zeros(3), jnp.zeros(5), jnp.zeros(6), jnp.eye(3)
+
+
+# input validation: wrong lengths used to be read silently (q[4] reused as toe roll, extras
+# ignored); the checks are on static shapes, so they cost nothing and work under jit
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda leg: foot_pose(leg, Z5), r"foot_pose: q must have shape \(6,\), got \(5,\)"),
+        (lambda leg: foot_pose(leg, jnp.zeros(8)), r"foot_pose: q must .* got \(8,\)"),
+        (lambda leg: foot_pose(leg, jnp.zeros((2, 6))), r"foot_pose: q must have shape \(6,\)"),
+        (lambda leg: foot_jacobian(leg, Z5), r"foot_jacobian: q must have shape \(6,\)"),
+        (lambda leg: ik(leg, jnp.zeros(2), I3, Z6), r"ik: p_des must have shape \(3,\)"),
+        (lambda leg: ik(leg, Z3, I3[:2], Z6), r"ik: R_des must have shape \(3, 3\)"),
+        (lambda leg: ik(leg, Z3, I3, Z5), r"ik: q0 must have shape \(6,\)"),
+        (lambda leg: ik(leg, Z3, I3, Z6, iterations=-1), "ik: iterations"),
+        (lambda leg: ik(leg, Z3, I3, Z6, damping=-1.0), "ik: damping"),
+    ],
+)
+def test_kinematics_reject_bad_shapes(legs, call, match):
+    with pytest.raises(ValueError, match=match):
+        call(legs["left"])
+    with pytest.raises(ValueError, match=match):  # also while tracing
+        jax.jit(lambda: call(legs["left"]))()
+
+
+def test_kinematics_accept_array_likes(legs):
+    leg = legs["left"]
+    q = [0.1, 0.0, 0.2, 0.3, 0.0, 0.0]
+    p_ref, R_ref = foot_pose(leg, jnp.asarray(q, jnp.float32))
+    for like in (q, tuple(q), np.asarray(q)):  # lists, tuples, numpy float64
+        p, R = foot_pose(leg, like)
+        np.testing.assert_allclose(p, p_ref, atol=1e-6)
+        np.testing.assert_allclose(R, R_ref, atol=1e-6)
+    p0, _ = foot_pose(leg, [0] * 6)  # integers are promoted to floats
+    assert jnp.issubdtype(p0.dtype, jnp.floating)
+    np.testing.assert_allclose(p0, foot_pose(leg, Z6)[0], atol=1e-6)
+    np.testing.assert_allclose(foot_jacobian(leg, q), foot_jacobian(leg, jnp.asarray(q)),
+                               atol=1e-6)
+    ref = ik(leg, p_ref, R_ref, Z6, iterations=10)
+    got = ik(leg, np.asarray(p_ref).tolist(), np.asarray(R_ref).tolist(), [0] * 6, iterations=10)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    np.testing.assert_allclose(got, q, atol=1e-3)  # and it solved the problem

@@ -45,6 +45,30 @@ def test_bad_config():
         ModelConfig(solver="pgs")
 
 
+@pytest.mark.parametrize(
+    "kw,err,match",
+    [
+        ({"timestep": float("inf")}, ValueError, "ModelConfig: timestep"),
+        ({"timestep": -1e-3}, ValueError, "ModelConfig: timestep"),
+        ({"iterations": 2.5}, TypeError, "ModelConfig: iterations must be an int"),
+        ({"iterations": 0}, ValueError, "ModelConfig: iterations must be an int >= 1"),
+        ({"ls_iterations": 0}, ValueError, "ModelConfig: ls_iterations"),
+        ({"ls_iterations": "8"}, TypeError, "ModelConfig: ls_iterations"),
+        ({"solver": None}, ValueError, "ModelConfig: solver"),
+        ({"keep_toe_rod_contacts": "no"}, TypeError, "ModelConfig: keep_toe_rod_contacts"),
+    ],
+)
+def test_model_config_fields_are_checked(kw, err, match):
+    with pytest.raises(err, match=match):
+        ModelConfig(**kw)
+
+
+def test_model_config_normalises_numpy_values():
+    c = ModelConfig(timestep=np.float32(0.002), iterations=np.int64(3))
+    assert type(c.timestep) is float and type(c.iterations) is int and c.iterations == 3
+    assert ModelConfig() == ModelConfig(timestep=0.001, iterations=4, ls_iterations=8)
+
+
 def test_env_var_is_used(monkeypatch):
     path = os.environ[ENV_VAR]
     monkeypatch.setenv(ENV_VAR, path)

@@ -1,5 +1,7 @@
 """ESN-MPC plans for the full-order robot: frame change and the closed-loop source."""
 
+import warnings
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -82,3 +84,52 @@ def test_pedestrians_move_with_the_plan():
     np.testing.assert_allclose(out[1:, 0], moved, atol=1e-5)
     with pytest.raises(ValueError, match="plan_t"):
         pedestrians_on_trial(robot, peds, valid, start, tj, plan_t=lead[:5])
+
+
+def _one_trial(n=4, p=2):
+    robot = np.zeros((n, 4))
+    robot[:, 0] = np.arange(n) * 0.2
+    peds = np.zeros((n, p, 2))
+    return robot, peds, np.ones((n, p), bool)
+
+
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        ({"start": np.zeros(3)}, r"start must have shape \(4,\)"),
+        ({"start": np.zeros((1, 4))}, r"start must have shape \(4,\)"),
+        ({"robot": np.zeros((4, 3))}, r"robot \(T\+1, 4\)"),
+        ({"robot": np.zeros((1, 4)), "ped_positions": np.zeros((1, 2, 2)),
+          "ped_valid": np.ones((1, 2), bool)}, r"T >= 1"),
+        ({"ped_positions": np.zeros((4, 2))}, "ped_positions"),
+        ({"times": np.zeros((2, 3))}, r"times must have shape \(F,\)"),
+        ({"plan_t": [0.0, 0.4, 0.4, 1.2]}, "plan_t must be finite and strictly increasing"),
+        ({"plan_t": [0.0, 0.8, 0.4, 1.2]}, "plan_t must be finite and strictly increasing"),
+        ({"plan_t": [0.0, 0.4, np.nan, 1.2]}, "plan_t must be finite"),
+        ({"step_time": 0.0}, "step_time"),
+        ({"step_time": -0.4}, "step_time"),
+    ],
+)
+def test_pedestrians_on_trial_rejects_bad_arguments(change, match):
+    """A (3,) start used to fail with an IndexError, a non-increasing plan_t gave NaN
+    positions with a RuntimeWarning."""
+    from zonojax.fullorder import pedestrians_on_trial
+
+    robot, peds, valid = _one_trial()
+    args = {"robot": robot, "ped_positions": peds, "ped_valid": valid, "start": np.zeros(4),
+            "times": np.linspace(0.0, 1.2, 5)}
+    args.update(change)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning (division by zero) is not an answer
+        with pytest.raises(ValueError, match="pedestrians_on_trial: .*" + match):
+            pedestrians_on_trial(**args)
+
+
+def test_pedestrians_on_trial_accepts_lists():
+    from zonojax.fullorder import pedestrians_on_trial
+
+    robot, peds, valid = _one_trial()
+    ref = pedestrians_on_trial(robot, peds, valid, np.zeros(4), np.array([0.1, 0.5]))
+    out = pedestrians_on_trial(robot.tolist(), peds.tolist(), valid.tolist(), [0, 0, 0, 0],
+                               [0.1, 0.5], plan_t=[0.0, 0.2, 0.6, 1.0])
+    np.testing.assert_allclose(out, ref)

@@ -180,3 +180,47 @@ def test_cli_clip(tmp_path, capsys):
         assert im.n_frames == -(-ticks // 100) == metrics["clip"]["frames"]
     assert main(["full-order", "--trials", "1", "--steps", "2", "--clip", "x.mp4"]) == 2
     assert ".gif" in capsys.readouterr().err
+
+
+_FRAMES = np.zeros((2, 8, 8, 3), np.uint8)
+
+
+@pytest.mark.parametrize(
+    "frames,fps,err,match",
+    [
+        (_FRAMES, 0, ValueError, "write_gif: fps must be a finite number > 0"),
+        (_FRAMES, -5.0, ValueError, "write_gif: fps"),
+        (_FRAMES, float("nan"), ValueError, "write_gif: fps"),
+        (_FRAMES[:0], 20.0, ValueError, r"write_gif: frames must be .*\(F, H, W, 3\).*got \(0,"),
+        (_FRAMES[..., :2], 20.0, ValueError, r"write_gif: frames must be .*\(F, H, W, 3\)"),
+        (_FRAMES[0], 20.0, ValueError, r"write_gif: frames must be .*\(F, H, W, 3\)"),
+        (_FRAMES.astype(np.float32) / 255, 20.0, TypeError, "write_gif: frames must be uint8"),
+        (_FRAMES.astype(np.int64) + 300, 20.0, ValueError, "write_gif: integer frames"),
+    ],
+)
+def test_write_gif_rejects_bad_arguments(tmp_path, frames, fps, err, match):
+    out = tmp_path / "x.gif"
+    with pytest.raises(err, match=match):
+        _render.write_gif(frames, out, fps=fps)
+    assert not out.exists()
+
+
+def test_write_gif_accepts_integer_frames(tmp_path):
+    from PIL import Image
+
+    f = np.zeros((3, 8, 10, 3), np.int64)
+    f[1] = 255
+    out = _render.write_gif(f.tolist(), tmp_path / "x.gif", fps=25)
+    with Image.open(out) as im:
+        assert im.n_frames == 3 and im.size == (10, 8)
+        assert im.info["duration"] == 40
+
+
+@pytest.mark.parametrize("fps", [0, -5.0, float("inf")])
+def test_render_clip_checks_fps_before_rendering(sim, monkeypatch, tmp_path, fps):
+    def no_render(*a, **k):
+        raise AssertionError("rendered before the fps check")
+
+    monkeypatch.setattr(_render, "render_frames", no_render)
+    with pytest.raises(ValueError, match="render_clip: fps"):
+        render_clip(sim.model, np.zeros((2, sim.model.nq)), tmp_path / "c.gif", fps=fps)

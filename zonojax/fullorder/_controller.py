@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -37,6 +38,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from zonojax._checks import finite_real, static_int
 from zonojax.fullorder._kinematics import (
     MOTORS,
     SERIAL_JOINTS,
@@ -49,13 +51,33 @@ from zonojax.fullorder._kinematics import (
     quat_to_mat,
     rot_z,
 )
+from zonojax.fullorder._model import flag
+
+
+def _gains(owner: str, name: str, value, n: int) -> tuple[float, ...]:
+    """``value`` as a tuple of ``n`` finite floats >= 0."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise TypeError(f"{owner}: {name} must be a sequence of {n} gains, got {value!r}")
+    if np.ndim(value) != 1 or len(value) != n:
+        raise ValueError(f"{owner}: {name} must hold {n} gains (shape ({n},)), got {value!r}")
+    return tuple(finite_real(owner, f"{name}[{i}]", v, lo=0.0) for i, v in enumerate(value))
+
 
 ARM_POSE = {"shoulder-roll": -0.15, "shoulder-pitch": 1.1, "shoulder-yaw": 0.0, "elbow": -0.1}
 
 
 @dataclasses.dataclass(frozen=True)
 class ControllerConfig:
-    """Walking-controller constants (paper: step time 0.4 s, step width 0.4 m)."""
+    """Walking-controller constants (paper: step time 0.4 s, step width 0.4 m).
+
+    Checked at construction (``ValueError`` / ``TypeError`` naming the field): lengths,
+    times, heights and ``max_step`` finite and > 0 (``step_width``, ``swing_height``,
+    ``stand_width`` may be 0), ``stand_com_ahead`` finite, gains finite and >= 0, the swing
+    phases ``swing_xy_end``/``swing_z_end`` in (0, 1], ``kp``/``kd`` 6 gains (serial
+    coordinates hip roll, yaw, pitch, knee, toe pitch, roll), ``kd_torso`` 3 (roll, pitch,
+    yaw), ``ik_iterations`` an int >= 1, ``omega_measured`` a bool.  Sequences are stored as
+    tuples of floats (the config stays hashable, a static ``jit`` argument).
+    """
 
     step_time: float = 0.4  # s
     step_width: float = 0.4  # m, lateral distance between feet
@@ -76,6 +98,25 @@ class ControllerConfig:
     ik_iterations: int = 3
     max_step: float = 0.45  # m, clamp of sagittal/lateral placement relative to the CoM
     omega_measured: bool = True  # ALIP w = sqrt(g / z) with z the estimated CoM height now
+
+    def __post_init__(self):
+        owner = "ControllerConfig"
+        set_ = lambda name, v: object.__setattr__(self, name, v)  # frozen
+        for name in ("step_time", "pelvis_height", "com_height", "max_step"):
+            set_(name, finite_real(owner, name, getattr(self, name), lo=0.0, strict=True))
+        for name in ("step_width", "swing_height", "stand_width", "kp_stance_ankle",
+                     "kd_stance_ankle", "gravity_comp", "k_vel_int"):
+            set_(name, finite_real(owner, name, getattr(self, name), lo=0.0))
+        set_("stand_com_ahead", finite_real(owner, "stand_com_ahead", self.stand_com_ahead))
+        for name in ("swing_xy_end", "swing_z_end"):  # phases in (0, 1]
+            v = finite_real(owner, name, getattr(self, name), lo=0.0, strict=True)
+            if v > 1.0:
+                raise ValueError(f"{owner}: {name} must be a phase in (0, 1], got {v!r}")
+            set_(name, v)
+        for name, n in (("kp", 6), ("kd", 6), ("kd_torso", 3)):
+            set_(name, _gains(owner, name, getattr(self, name), n))
+        set_("ik_iterations", static_int(owner, "ik_iterations", self.ik_iterations, lo=1))
+        set_("omega_measured", flag(owner, "omega_measured", self.omega_measured))
 
     def alip_lateral(self) -> float:
         """``l*`` of the periodic lateral gait: ``0.5 W w sinh(wT) / (1 + cosh(wT))`` (m/s)."""
@@ -239,8 +280,14 @@ def alip_placement(
     the step (s); ``l_des`` wanted at the end of the *next* step.  Returns
     ``(p, x_T, l_T)``: next foot position relative to the CoM at touchdown, and the predicted
     CoM state at touchdown.  Closed form of ``x' = l, l' = w^2 x``, ``w = sqrt(g / height)``
-    (``height`` defaults to ``cfg.com_height``).
+    (``height`` defaults to ``cfg.com_height``; it must be > 0: ``ValueError`` where it is
+    concrete, a traced ``height`` is not checked).
     """
+    if height is not None and not isinstance(height, jax.core.Tracer):
+        h = np.asarray(height)
+        if not (np.issubdtype(h.dtype, np.number) and np.all(np.isfinite(h)) and np.all(h > 0)):
+            raise ValueError(f"alip_placement: height must be a finite CoM height > 0 (m), "
+                             f"got {height!r}")
     w = jnp.sqrt(9.81 / (cfg.com_height if height is None else height))
     c, s = jnp.cosh(w * t_left), jnp.sinh(w * t_left)
     x_T = c * x + s / w * l

@@ -17,12 +17,15 @@ foot collision box (its centre sits ``FOOT_HALF_THICKNESS`` above the sole).
 
 from __future__ import annotations
 
+import numbers
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+
+from zonojax._checks import finite_real, shaped, static_int
 
 SIDES = ("left", "right")
 SERIAL_BODIES = (
@@ -87,13 +90,25 @@ def rot_z(yaw: jax.Array) -> jax.Array:
     )
 
 
+def _float_array(owner: str, name: str, x, shape: tuple[int, ...]) -> jax.Array:
+    """``x`` (array-like or tracer) of exactly ``shape`` as a floating jax array (integer
+    input is promoted to the default float); ``ValueError`` naming ``owner`` otherwise."""
+    if isinstance(x, (list, tuple)):  # jnp.shape of a list is deprecated in JAX
+        x = jnp.asarray(x)
+    x = shaped(owner, name, x, shape, batch=False)
+    return x if jnp.issubdtype(x.dtype, jnp.inexact) else x.astype(float)
+
+
 def serial_angles(q: jax.Array) -> jax.Array:
     """Serial coordinates ``(6,)`` -> the 8 serial joint angles (shin 0, tarsus = -knee)."""
     return jnp.stack([q[0], q[1], q[2], q[3], jnp.zeros_like(q[0]), -q[3], q[4], q[5]])
 
 
 def foot_pose(leg: LegModel, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Forward kinematics: foot box centre ``(3,)`` and rotation ``(3, 3)`` in the pelvis frame."""
+    """Forward kinematics of the serial coordinates ``q (6,)`` (any array-like; ``ValueError``
+    for another shape; ``vmap`` for batches): foot box centre ``(3,)`` and rotation ``(3, 3)``
+    in the pelvis frame."""
+    q = _float_array("foot_pose", "q", q, (6,))
     angles = serial_angles(q)
     R = jnp.eye(3, dtype=q.dtype)
     p = jnp.zeros(3, dtype=q.dtype)
@@ -119,11 +134,18 @@ def ik(
     damping: float = 1e-4,
 ) -> jax.Array:
     """Damped Gauss-Newton leg IK: serial coordinates ``(6,)`` placing the foot at
-    ``p_des (3,)`` (m) with orientation ``R_des (3, 3)``, both in the pelvis frame, from ``q0``.
+    ``p_des (3,)`` (m) with orientation ``R_des (3, 3)``, both in the pelvis frame, from
+    ``q0 (6,)`` (array-likes; ``ValueError`` for other shapes; ``vmap`` for batches).
 
     Orientation residuals are weighted by 0.2 m (a foot half-length) so both terms are in m.
-    Fixed iteration count (jit/vmap friendly).
+    Fixed iteration count ``iterations >= 0`` (jit/vmap friendly); ``damping >= 0``.
     """
+    p_des = _float_array("ik", "p_des", p_des, (3,))
+    R_des = _float_array("ik", "R_des", R_des, (3, 3))
+    q0 = _float_array("ik", "q0", q0, (6,))
+    iterations = static_int("ik", "iterations", iterations, lo=0)
+    if isinstance(damping, numbers.Real):  # a traced damping is left alone
+        finite_real("ik", "damping", damping, lo=0.0)
     w_rot = 0.2
 
     def residual(q):
@@ -142,7 +164,8 @@ def ik(
 
 def foot_jacobian(leg: LegModel, q: jax.Array) -> jax.Array:
     """``(6, 6)`` Jacobian of (foot position, foot angular velocity) in the pelvis frame
-    w.r.t. serial coordinates."""
+    w.r.t. serial coordinates ``q (6,)`` (array-like)."""
+    q = _float_array("foot_jacobian", "q", q, (6,))
     Jp = jax.jacfwd(lambda qq: foot_pose(leg, qq)[0])(q)
     _, R0 = foot_pose(leg, q)
     JR = jax.jacfwd(lambda qq: foot_pose(leg, qq)[1])(q)  # (3,3,6)

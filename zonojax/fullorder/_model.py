@@ -15,11 +15,21 @@ import os
 from pathlib import Path
 
 import mujoco
+import numpy as np
+
+from zonojax._checks import finite_real, static_int
 
 ENV_VAR = "ZONOJAX_DIGIT_MODEL"
 
 #: Contact pairs kept by :func:`adapt_spec` (geom1, geom2); all other pairs are dropped.
 KEPT_PAIRS = (("right-foot", "floor"), ("left-foot", "floor"))
+
+
+def flag(owner: str, name: str, value) -> bool:
+    """``value`` as a Python bool (numpy bools accepted; ints and strings not)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{owner}: {name} must be a bool, got {value!r}")
+    return bool(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,6 +39,10 @@ class ModelConfig:
     ``timestep`` 1 ms (1 kHz physics; the file's 0.5 ms halves throughput and the stability
     study in docs/fullorder.md found 1 ms stable), Newton solver with few iterations (MJX runs
     a fixed number of iterations, so this is its cost knob).
+
+    Checked at construction: ``timestep`` a finite number > 0 (s), ``iterations`` and
+    ``ls_iterations`` ints >= 1, ``solver`` ``"newton"`` or ``"cg"``,
+    ``keep_toe_rod_contacts`` a bool (``ValueError`` / ``TypeError`` naming the field).
     """
 
     timestep: float = 0.001
@@ -38,12 +52,15 @@ class ModelConfig:
     keep_toe_rod_contacts: bool = False
 
     def __post_init__(self):
-        if not self.timestep > 0:
-            raise ValueError(f"timestep must be positive, got {self.timestep}")
-        if self.iterations < 1 or self.ls_iterations < 1:
-            raise ValueError("iterations and ls_iterations must be >= 1")
+        owner = "ModelConfig"
+        set_ = lambda name, v: object.__setattr__(self, name, v)  # frozen
+        set_("timestep", finite_real(owner, "timestep", self.timestep, lo=0.0, strict=True))
+        set_("iterations", static_int(owner, "iterations", self.iterations, lo=1))
+        set_("ls_iterations", static_int(owner, "ls_iterations", self.ls_iterations, lo=1))
         if self.solver not in ("newton", "cg"):
-            raise ValueError(f"solver must be 'newton' or 'cg', got {self.solver!r}")
+            raise ValueError(f"{owner}: solver must be 'newton' or 'cg', got {self.solver!r}")
+        set_("keep_toe_rod_contacts", flag(owner, "keep_toe_rod_contacts",
+                                           self.keep_toe_rod_contacts))
 
 
 def resolve_model_path(path: str | os.PathLike | None = None) -> Path:

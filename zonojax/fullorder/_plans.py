@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from zonojax._checks import finite_real
+
 
 def contact_times(n: int, step_time: float = 0.4) -> np.ndarray:
     """``(n,)`` times (s) of the robot's state 0 (start, standing) and its foot contacts
@@ -73,16 +75,25 @@ def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_tim
     ``TrialResult.plan_t``) if given, else 0 and then foot contact ``j`` at
     ``step_time (j - 1/2)`` (``run_trials`` without ``lead_in``); positions are linear in
     between and held before ``t_0``.  Returns ``(F, P, 2)``, NaN where a slot holds no
-    pedestrian.
+    pedestrian.  ``ValueError`` for other shapes, a ``plan_t`` that is not finite and strictly
+    increasing, or ``step_time <= 0``.
     """
     r = np.asarray(robot, np.float64)
     g = np.asarray(ped_positions, np.float64)
     ok = np.asarray(ped_valid, bool)
-    if r.ndim != 2 or g.shape[:1] != r.shape[:1] or g.shape[:2] != ok.shape or g.shape[2] != 2:
+    if (r.ndim != 2 or r.shape[0] < 2 or r.shape[1] != 4 or g.ndim != 3
+            or g.shape[:1] != r.shape[:1] or g.shape[:2] != ok.shape or g.shape[2] != 2):
         raise ValueError(
-            f"need robot (T+1, 4), ped_positions (T+1, P, 2), ped_valid (T+1, P); got "
-            f"{r.shape}, {g.shape}, {ok.shape}"
+            f"pedestrians_on_trial: need robot (T+1, 4) with T >= 1, ped_positions "
+            f"(T+1, P, 2), ped_valid (T+1, P); got {r.shape}, {g.shape}, {ok.shape}"
         )
+    start = np.asarray(start, np.float64)
+    if start.shape != (4,):
+        raise ValueError(f"pedestrians_on_trial: start must have shape (4,) (x, y, v, heading), "
+                         f"got {start.shape}")
+    times = np.asarray(times, np.float64)
+    if times.ndim != 1:
+        raise ValueError(f"pedestrians_on_trial: times must have shape (F,), got {times.shape}")
     th0, ths = r[0, 3], float(start[3])
     c0, s0 = np.cos(th0), np.sin(th0)
     d = g - r[0, :2]
@@ -92,12 +103,18 @@ def pedestrians_on_trial(robot, ped_positions, ped_valid, start, times, step_tim
     w = np.where(ok[..., None], w, np.nan)
     n = r.shape[0]
     if plan_t is None:
+        step_time = finite_real("pedestrians_on_trial", "step_time", step_time, lo=0.0,
+                                strict=True)
         tj = contact_times(n, step_time)
     else:
         tj = np.asarray(plan_t, np.float64)
         if tj.shape != (n,):
-            raise ValueError(f"plan_t must be ({n},) like robot's first axis, got {tj.shape}")
-    t = np.clip(np.asarray(times, np.float64), tj[0], tj[-1])
+            raise ValueError(f"pedestrians_on_trial: plan_t must be ({n},) like robot's first "
+                             f"axis, got {tj.shape}")
+        if not (np.all(np.isfinite(tj)) and np.all(np.diff(tj) > 0)):
+            raise ValueError(f"pedestrians_on_trial: plan_t must be finite and strictly "
+                             f"increasing, got {tj.tolist()}")
+    t = np.clip(times, tj[0], tj[-1])
     i = np.clip(np.searchsorted(tj, t, side="right") - 1, 0, n - 2)
     a = ((t - tj[i]) / (tj[i + 1] - tj[i]))[:, None, None]
     return (1 - a) * w[i] + a * w[i + 1]  # NaN if either end is absent

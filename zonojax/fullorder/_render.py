@@ -24,6 +24,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from zonojax._checks import finite_real
+
 _HINT = (
     "set MUJOCO_GL=egl (GPU driver or Mesa EGL; the default when unset) or MUJOCO_GL=osmesa "
     "(software Mesa), and install the matching library (libEGL / libOSMesa)"
@@ -145,8 +147,10 @@ def render_frames(
     top-left corner.  ``shadow_size``: shadow-map resolution (the model's 4096 costs about
     twice the time per frame in software GL for no visible difference at clip sizes; ``None``
     keeps the model's); ``antialias=False`` drops the 4x multisampling (about half the time
-    again, visibly jaggier).  Only a copy of ``model`` is changed.
+    again, visibly jaggier).  ``fps`` (finite, > 0) only sets the smoothing window.  Only a
+    copy of ``model`` is changed.
     """
+    fps = _check_fps("render_frames", fps)
     q = np.asarray(qpos_frames, np.float64)
     if q.ndim != 2 or q.shape[1] != model.nq:
         raise ValueError(f"qpos_frames must be (frames, nq={model.nq}), got {q.shape}")
@@ -236,19 +240,47 @@ def render_frames(
         con.free()
 
 
+def _check_fps(owner: str, fps) -> float:
+    return finite_real(owner, "fps", fps, lo=0.0, strict=True)
+
+
+def _gif_frames(frames) -> np.ndarray:
+    """``frames`` as a uint8 ``(F >= 1, H, W, 3)`` array (integer arrays with values in
+    0..255 are converted); ``ValueError`` / ``TypeError`` otherwise."""
+    f = np.asarray(frames)
+    if f.ndim != 4 or f.shape[-1] != 3 or min(f.shape[:3], default=0) < 1:
+        raise ValueError(f"write_gif: frames must be RGB images of shape (F, H, W, 3) with "
+                         f"F, H, W >= 1, got {f.shape}")
+    if f.dtype == np.uint8:
+        return f
+    if not np.issubdtype(f.dtype, np.integer) or f.dtype == np.bool_:
+        raise TypeError(f"write_gif: frames must be uint8 RGB (values 0..255; as render_frames "
+                        f"returns), got dtype {f.dtype}")
+    if f.min() < 0 or f.max() > 255:
+        raise ValueError(f"write_gif: integer frames must lie in 0..255, got "
+                         f"[{f.min()}, {f.max()}]")
+    return f.astype(np.uint8)
+
+
 def write_gif(frames, path, fps: float = 20.0) -> Path:
     """Write ``frames (F, H, W, 3) uint8`` as a looping GIF (Pillow). GIF frame durations
-    are whole hundredths of a second, so 20, 25 or 50 fps play back exactly."""
+    are whole hundredths of a second, so 20, 25 or 50 fps play back exactly.
+
+    ``F, H, W >= 1``; other integer dtypes are accepted with values in 0..255, float frames
+    are refused (``TypeError``: scale and convert them yourself); ``fps`` finite and > 0
+    (``ValueError``)."""
     from PIL import Image
 
+    fps = _check_fps("write_gif", fps)
+    frames = _gif_frames(frames)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    ims = [Image.fromarray(np.ascontiguousarray(f)) for f in np.asarray(frames)]
+    ims = [Image.fromarray(np.ascontiguousarray(f)) for f in frames]
     ims[0].save(
         path,
         save_all=True,
         append_images=ims[1:],
-        duration=round(1000.0 / fps),
+        duration=max(1, round(1000.0 / fps)),
         loop=0,
         optimize=True,
     )
@@ -270,9 +302,11 @@ def render_clip(
     adapted model the trials ran on) and write an animated GIF to ``path``.
 
     ``kwargs`` go to :func:`render_frames` (``markers``, ``times``, camera placement).
-    Raises ``RuntimeError`` naming ``MUJOCO_GL=egl`` / ``osmesa`` if no OpenGL backend works.
+    Raises ``RuntimeError`` naming ``MUJOCO_GL=egl`` / ``osmesa`` if no OpenGL backend works,
+    ``ValueError`` (before rendering) unless ``fps`` is finite and > 0.
     Returns ``{"path", "frames", "width", "height", "fps", "render_s", "write_s", "bytes"}``.
     """
+    fps = _check_fps("render_clip", fps)  # before the (slow) rendering
     t0 = time.perf_counter()
     frames = render_frames(model, qpos_frames, width, height, camera, fps=fps, **kwargs)
     t1 = time.perf_counter()

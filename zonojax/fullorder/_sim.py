@@ -5,9 +5,11 @@ fall detection and logging); only the physics step differs (``mujoco.mj_step`` p
 ``mjx.step`` inside ``lax.scan``).
 
 Timing convention: the controller starts half-way through a left-stance step, so foot contacts
-happen at ``t = T/2 + (j - 1) T`` for ``j = 1, 2, ...``; plan state ``j`` (``zonojax.lip``
-state at foot contact ``j``) is compared with the robot at contact ``j``; plan state 0 is the
-robot at ``t = 0``.
+happen at ``t = T/2 + (j - 1) T`` for ``j = 1, 2, ...``.  Plan state ``j`` (``zonojax.lip``
+state at a foot contact) is compared with the robot at ``TrialResult.plan_t[j]``: with the
+default ``TrialConfig(lead_in=True)`` that is contact ``j + 1``, ``t = T (j + 1/2)`` (plan
+state 0 is the first contact, ``t = T/2``); with ``lead_in=False`` it is contact ``j`` and
+plan state 0 is the robot at ``t = 0``.  See :func:`run_trials`.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from zonojax._checks import finite_real, real_pair, static_int
 from zonojax.fullorder._controller import (
     Command,
     ControllerConfig,
@@ -33,7 +36,7 @@ from zonojax.fullorder._controller import (
     measure,
     standing_qpos,
 )
-from zonojax.fullorder._model import ModelConfig, load_model
+from zonojax.fullorder._model import ModelConfig, flag, load_model
 from zonojax.fullorder._plans import contact_times
 from zonojax.lip import LIPParams, rollout
 
@@ -44,7 +47,14 @@ _LIP_PARAMS = LIPParams()
 
 @dataclasses.dataclass(frozen=True)
 class TrialConfig:
-    """Randomisation and tracking-feedback settings of :func:`run_trials`."""
+    """Randomisation and tracking-feedback settings of :func:`run_trials`.
+
+    Checked at construction (``ValueError`` / ``TypeError`` naming the field): noises, push
+    force and duration, gains, correction limits and ``fall_height`` finite and >= 0,
+    ``fall_tilt`` finite and > 0, ``push_window`` a pair ``(start, end)`` with
+    ``0 <= start <= end`` (stored as a tuple of floats), ``v_lead`` an int >= 0,
+    ``log_every`` an int >= 1, ``lead_in`` a bool.
+    """
 
     pos_noise: float = 0.01  # m, initial pelvis horizontal offset (uniform +-)
     yaw_noise: float = math.radians(2.0)  # rad, initial yaw (uniform +-)
@@ -62,6 +72,22 @@ class TrialConfig:
     fall_height: float = 0.6  # m, pelvis below this = fall
     fall_tilt: float = 0.8  # rad, torso tilt beyond this = fall
     log_every: int = 10  # ticks between trace samples
+
+    def __post_init__(self):
+        owner = "TrialConfig"
+        set_ = lambda name, v: object.__setattr__(self, name, v)  # frozen
+        for name in ("pos_noise", "yaw_noise", "vel_noise", "push_force", "push_duration",
+                     "k_pos", "k_cross", "v_corr_max", "k_lat", "v_lat_max", "fall_height"):
+            set_(name, finite_real(owner, name, getattr(self, name), lo=0.0))
+        set_("fall_tilt", finite_real(owner, "fall_tilt", self.fall_tilt, lo=0.0, strict=True))
+        lo, hi = real_pair(owner, "push_window", self.push_window)
+        if lo < 0:
+            raise ValueError(f"{owner}: push_window must be (start, end) times >= 0 s, got "
+                             f"{self.push_window!r}")
+        set_("push_window", (lo, hi))
+        set_("v_lead", static_int(owner, "v_lead", self.v_lead, lo=0))
+        set_("lead_in", flag(owner, "lead_in", self.lead_in))
+        set_("log_every", static_int(owner, "log_every", self.log_every, lo=1))
 
 
 class Sim(NamedTuple):
@@ -191,6 +217,18 @@ def _init_carry(sim: Sim, qpos, plan, com_true=None):
     )
 
 
+_TOL = 1e-6  # slack of default_plans' bound checks (a float32 argument is ~1e-7 off)
+
+
+def _concrete_real(owner: str, name: str, x) -> float | None:
+    """A scalar argument as a finite float, or ``None`` if it is traced (not checked)."""
+    if isinstance(x, jax.core.Tracer):
+        return None
+    if isinstance(x, (jax.Array, np.ndarray)) and x.shape == ():
+        x = x.item()
+    return finite_real(owner, name, x)
+
+
 def default_plans(
     key: jax.Array,
     trials: int,
@@ -199,15 +237,53 @@ def default_plans(
     max_turn: float = math.radians(15.0),
     params: LIPParams = _LIP_PARAMS,
 ) -> jax.Array:
-    """Random ROM plans through ``zonojax.lip.rollout``: ``(trials, steps + 1, 4)``.
+    """Random ROM plans through ``zonojax.lip.rollout``: ``(trials, steps + 1, 4)``, from
+    the origin at rest, heading 0.
 
     Velocity ramps 0 -> ``v`` over the first 4 steps then holds (``u_f`` from the LIP's
-    velocity update solved for the wanted next velocity); after 4 straight steps the heading
-    changes by a random per-step turn in ``[-max_turn, max_turn]`` held for 3-6 steps, then
-    straight segments alternate with turns.  Inputs respect ``LIPParams`` bounds.
+    velocity update solved for the wanted next velocity, so the plan's velocities are exactly
+    that ramp); the first 4 steps are straight, then the plan is cut into 4-step segments
+    and each segment turns with probability 0.6, by a per-step heading change drawn
+    uniformly in ``[-max_turn, max_turn]`` and held for the segment's 4 steps (else it goes
+    straight).
+
+    The plans respect the ``params`` bounds (inputs and velocities), which is what they are
+    for: ROM plans like the planner's, for the full-order robot to track.  So ``v`` must lie
+    in ``params.v_bounds``, ``max_turn >= 0`` with ``[-max_turn, max_turn]`` in
+    ``params.u_dtheta_bounds``, and the ramp's ``u_f`` in ``params.u_f_bounds`` (with the
+    default ``LIPParams`` every ``v`` in ``v_bounds`` passes); ``trials`` and ``steps`` ints >= 1 (``ValueError`` /
+    ``TypeError`` otherwise).  A traced ``v`` or ``max_turn`` is not checked; the inputs
+    are then clipped to the bounds.
     """
+    owner = "default_plans"
+    trials = static_int(owner, "trials", trials, lo=1)
+    steps = static_int(owner, "steps", steps, lo=1)
+    if not isinstance(params, LIPParams):
+        raise TypeError(f"{owner}: params must be a zonojax.lip.LIPParams, got {params!r}")
     wt = params.omega * params.step_time
     c, sh = math.cosh(wt), math.sinh(wt)
+    v_c = _concrete_real(owner, "v", v)
+    if v_c is not None:
+        v_lo, v_hi = params.v_bounds
+        if not v_lo - _TOL <= v_c <= v_hi + _TOL:
+            raise ValueError(f"{owner}: v must be within params.v_bounds = {params.v_bounds} "
+                             f"m/s, got {v_c!r}")
+        ramp_np = np.minimum(np.arange(1, steps + 1) / 4.0, 1.0) * v_c
+        prev_np = np.concatenate([[0.0], ramp_np[:-1]])
+        u_np = (c * prev_np - ramp_np) / (params.omega * sh)
+        f_lo, f_hi = params.u_f_bounds
+        if u_np.min() < f_lo - _TOL or u_np.max() > f_hi + _TOL:
+            raise ValueError(
+                f"{owner}: ramping to v = {v_c!r} m/s in 4 steps needs u_f in "
+                f"[{u_np.min():.4g}, {u_np.max():.4g}] m, outside params.u_f_bounds = "
+                f"{params.u_f_bounds}")
+    turn_c = _concrete_real(owner, "max_turn", max_turn)
+    if turn_c is not None:
+        t_lo, t_hi = params.u_dtheta_bounds
+        if not (0.0 <= turn_c and t_lo - _TOL <= -turn_c and turn_c <= t_hi + _TOL):
+            raise ValueError(f"{owner}: max_turn must be >= 0 with [-max_turn, max_turn] within "
+                             f"params.u_dtheta_bounds = {params.u_dtheta_bounds} rad, got "
+                             f"{turn_c!r}")
     ramp = jnp.minimum(jnp.arange(1, steps + 1) / 4.0, 1.0) * v
     v_prev = jnp.concatenate([jnp.zeros(1), ramp[:-1]])
     u_f = (c * v_prev - ramp) / (params.omega * sh)
@@ -317,14 +393,25 @@ def run_trials(
     foot placed at that contact already aims at state 1's velocity) and plan state ``j`` is
     compared with contact ``j + 1`` (``t = T (j + 1/2)``), so every plan step gets the full
     0.4 s.  Without it plan state 1 is due at ``T/2``, half a step after the robot stood
-    still (the earlier convention).  ``TrialResult.plan_t`` holds the times either way."""
+    still (the earlier convention).  ``TrialResult.plan_t`` holds the times either way.
+
+    Checked before anything is compiled or simulated: ``plans`` finite, of shape
+    ``(trials >= 1, steps + 1 >= 2, 4)``; ``tc`` a :class:`TrialConfig`; ``backend``;
+    ``record_every``/``record_trials`` (``ValueError`` / ``TypeError``)."""
+    if not isinstance(tc, TrialConfig):
+        raise TypeError(f"run_trials: tc must be a TrialConfig, got {tc!r}")
+    if backend not in ("c", "mjx"):
+        raise ValueError(f"run_trials: backend must be 'c' or 'mjx', got {backend!r}")
     plans = jnp.asarray(plans, jnp.float32)
-    if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[1] < 2:
-        raise ValueError(f"plans must have shape (trials, steps + 1, 4), got {plans.shape}")
+    if plans.ndim != 3 or plans.shape[-1] != 4 or plans.shape[0] < 1 or plans.shape[1] < 2:
+        raise ValueError(f"run_trials: plans must have shape (trials, steps + 1, 4) with "
+                         f"trials >= 1 and steps >= 1, got {plans.shape}")
+    if not isinstance(plans, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(plans))):
+        bad = np.argwhere(~np.isfinite(np.asarray(plans)))[0].tolist()
+        raise ValueError(f"run_trials: plans must be finite, got {float(plans[tuple(bad)])} at "
+                         f"index {bad} (trial, state, component)")
     if tc.lead_in:
         plans = jnp.concatenate([plans[:, :1], plans], 1)  # the start, held for the half step
-    if backend not in ("c", "mjx"):
-        raise ValueError(f"backend must be 'c' or 'mjx', got {backend!r}")
     key = jax.random.PRNGKey(0) if key is None else key
     B, n1 = plans.shape[0], plans.shape[1]
     rec = None
@@ -560,9 +647,24 @@ def tracking_metrics(res: TrialResult) -> dict:
 def run_standing(sim: Sim, seconds: float = 10.0, push: tuple = (0.0, 0.0, 0.0, 0.0)) -> dict:
     """Standing balance in C MuJoCo with the jitted JAX controller (both feet in stance).
 
-    ``push``: (start s, duration s, force x N, force y N) on the torso.  Returns the pelvis
-    height/tilt extremes, the CoM drift and whether it fell."""
+    ``push``: (start s, duration s, force x N, force y N) on the torso.  ``seconds`` must be
+    finite and at least one physics step, the push four finite numbers with a duration
+    >= 0 (``ValueError``).  Returns the pelvis height/tilt extremes, the CoM drift and
+    whether it fell."""
     m = sim.model
+    seconds = finite_real("run_standing", "seconds", seconds, lo=0.0, strict=True)
+    n_ticks = round(seconds / m.opt.timestep)
+    if n_ticks < 1:
+        raise ValueError(f"run_standing: seconds must be at least one physics step "
+                         f"({m.opt.timestep} s), got {seconds!r}")
+    want = "(start s, duration s, force x N, force y N)"
+    if isinstance(push, (str, bytes)) or not isinstance(push, (Sequence, np.ndarray)):
+        raise TypeError(f"run_standing: push must be a sequence {want}, got {push!r}")
+    if np.ndim(push) != 1 or len(push) != 4:
+        raise ValueError(f"run_standing: push must be 4 numbers {want}, got {push!r}")
+    push = tuple(finite_real("run_standing", f"push[{i}]", p) for i, p in enumerate(push))
+    if push[1] < 0:
+        raise ValueError(f"run_standing: push duration (push[1]) must be >= 0, got {push[1]}")
     d = mujoco.MjData(m)
     d.qpos[:] = sim.qpos_stand
     mujoco.mj_forward(m, d)
@@ -571,7 +673,7 @@ def run_standing(sim: Sim, seconds: float = 10.0, push: tuple = (0.0, 0.0, 0.0, 
     f = jax.jit(lambda c, qp, qv: control(sim.setup, sim.cfg, c, qp, qv, cmd, m.opt.timestep))
     com0 = d.subtree_com[1].copy()
     zmin, tilt_max, fell = np.inf, 0.0, False
-    for i in range(round(seconds / m.opt.timestep)):
+    for _ in range(n_ticks):
         u, cs = f(cs, np.asarray(d.qpos, np.float32), np.asarray(d.qvel, np.float32))
         d.ctrl[:] = np.asarray(u)
         on = push[0] <= d.time < push[0] + push[1]

@@ -200,3 +200,18 @@ def test_eval_hint_names_weights_dir(capsys, tmp_path, no_windows):
     err = _cli_error(capsys, ["eval", "esn", "--holdout", "univ", "--data-dir", str(no_windows),
                               "--weights-dir", str(tmp_path)])
     assert f"zonojax train esn --holdout univ --out-dir {tmp_path}`" in err
+
+
+@pytest.mark.parametrize("flag,value,match", [("--speed", "2", "v must be within"),
+                                              ("--max-turn-deg", "20", "max_turn"),
+                                              ("--max-turn-deg", "-1", "max_turn")])
+def test_full_order_plan_values_checked_before_the_model_loads(capsys, monkeypatch, flag,
+                                                               value, match):
+    import zonojax.fullorder._sim as sim
+
+    def no_model(*a, **k):
+        raise AssertionError("the model was loaded before the plan values were checked")
+
+    monkeypatch.setattr(sim, "make_sim", no_model)
+    err = _cli_error(capsys, ["full-order", "--trials", "1", "--steps", "2", flag, value])
+    assert flag in err and match in err

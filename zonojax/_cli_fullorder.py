@@ -166,22 +166,21 @@ def run(args) -> int:
     backend = args.backend
     if backend == "auto":
         backend = "mjx" if jax.default_backend() == "gpu" else "c"
+    key = jax.random.PRNGKey(args.seed)
+    if plans is None and args.plan_source == "random":  # before the model: bad values fail at once
+        try:
+            plans = default_plans(jax.random.fold_in(key, 1), args.trials, args.steps,
+                                  v=args.speed, max_turn=math.radians(args.max_turn_deg))
+        except ValueError as err:
+            raise ValueError(f"--speed {args.speed:g} / --max-turn-deg {args.max_turn_deg:g}: "
+                             f"{err}") from None
     t0 = time.perf_counter()
     sim = make_sim(path)
-    key = jax.random.PRNGKey(args.seed)
     if args.plan_source == "esn-mpc":
         from zonojax.fullorder._plans import esn_mpc_plans
 
         plans, nav = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
                                  crowd=args.crowd, v_max=args.v_max, seed=args.seed)
-    elif plans is None:  # (else: --plan, loaded and checked above)
-        plans = default_plans(
-            jax.random.fold_in(key, 1),
-            args.trials,
-            args.steps,
-            v=args.speed,
-            max_turn=math.radians(args.max_turn_deg),
-        )
     tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force,
                      lead_in=not args.no_lead_in)
     if args.clip is not None:

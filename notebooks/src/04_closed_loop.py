@@ -36,8 +36,8 @@ for crowd_name in CROWDS:
         res = V.run_trials(env, crowd, planner, jax.random.PRNGKey(0), TRIALS,
                            record_observations=True, stop_when_done=True,
                            label=f"[{crowd_name} {n}] ")
-        hz, _, _ = V.solve_times(planner, res, per_trial=2)
-        s = res.summary(hz)
+        solve_s, _, _ = V.solve_times(planner, res, per_trial=2)  # seconds per solve
+        s = res.summary(solve_s)
         print(f"{crowd_name:17s} {n:2d} peds: success {s['success_rate']:.0%}, collisions "
               f"{s['collision_rate']:.0%}, min distance median {s['min_distance']['median']:.2f} m,"
               f" solve {s['solve_hz']['median']:.0f} Hz (compile {res.compile_s:.0f} s)")
@@ -45,7 +45,7 @@ for crowd_name in CROWDS:
         groups.append({"pedestrians": n, "crowd": crowd_name, "planner": "esn_mpc",
                        "mean_velocity": np.asarray(m.mean_velocity),
                        "steps_to_goal": np.where(m.success, m.steps_to_goal, np.nan),
-                       "success": np.asarray(m.success), "solve_hz": 1.0 / hz,
+                       "success": np.asarray(m.success), "solve_hz": 1.0 / solve_s,
                        "min_distance": np.asarray(m.min_distance)})
         runs[(crowd_name, n)] = (env, res)
 

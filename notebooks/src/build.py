@@ -4,6 +4,7 @@ Notebooks are committed without outputs; each ``*.py`` here holds cells separate
 ``# %% [markdown]`` / ``# %%`` markers (the "percent" format).
 """
 
+import hashlib
 from pathlib import Path
 
 import nbformat
@@ -41,6 +42,8 @@ def main():
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
                                      "language": "python"}
         nb.cells = cells_from_percent(src.read_text())
+        for i, cell in enumerate(nb.cells):  # stable ids: rebuilding changes only edited cells
+            cell.id = hashlib.sha1(f"{src.stem}/{i}/{cell.source}".encode()).hexdigest()[:8]
         out = HERE.parent / (src.stem + ".ipynb")
         nbformat.write(nb, out)
         print("wrote", out)

@@ -5,7 +5,8 @@ values.
     python experiments/table_params.py [--out figures/]
 
 Writes ``table_params.md`` and ``table_params.tex``; prints the Markdown. A row whose value
-differs from the paper is marked ``≠`` and explained in its note column.
+differs from the paper is marked ``≠`` and explained in its note column (in the
+Markdown; the LaTeX tables hold the values only).
 """
 
 from __future__ import annotations

@@ -295,10 +295,29 @@ def test_init_random_rejects_bad_arguments(kw, err):
     ({"tau": "0.5"}, TypeError),
 ])
 def test_social_force_params_are_validated(kw, err):
-    with pytest.raises(err, match="SocialForceParams: " + next(iter(kw))):
-        crowds.SocialForceParams(**kw)
+    # substeps (static) at construction; the other fields when a step reads them
+    match = "SocialForceParams: " + next(iter(kw))
+    if "substeps" in kw:
+        with pytest.raises(err, match=match):
+            crowds.SocialForceParams(**kw)
+    else:
+        p = crowds.SocialForceParams(**kw)
+        with pytest.raises(err, match=match):
+            crowds.step(p, crowds.init_random(jax.random.key(0), 3), FAR_ROBOT,
+                        jax.random.key(1))
     with pytest.raises(err, match="SocialForceParams"):
         crowds.default_params("social_force", **kw)
+
+
+def test_social_force_params_rebuild_with_any_leaves():
+    p = crowds.SocialForceParams()
+    axes = jax.tree.map(lambda _: 0, p)  # an in_axes-style spec, or a difference p - p
+    assert axes.tau == 0 and jax.tree.map(lambda a, b: a - b, p, p).sigma == 0.0
+    sts = jax.tree.map(lambda x: jnp.stack([x, x]), crowds.init_random(jax.random.key(0), 3))
+    batched = jax.tree.map(lambda x: jnp.stack([x, x]), jax.tree.map(jnp.asarray, p))
+    out = jax.vmap(crowds.social_force_step, (axes, 0, None, None))(batched, sts, FAR_ROBOT,
+                                                                     None)
+    assert out.positions.shape == (2, 3, 2) and np.all(np.isfinite(out.positions))
 
 
 def test_social_force_params_still_work_as_pytree():

@@ -146,3 +146,12 @@ def test_params_coerced_and_hashable():
     assert p.v_bounds == (-0.1, 1.0) and isinstance(p.v_bounds, tuple)
     assert p == lip.LIPParams() and hash(p) == hash(lip.LIPParams())
     assert type(p.gravity) is float and type(p.v_bounds[1]) is float
+
+
+def test_params_take_numpy_and_jax_scalars_and_pairs():
+    p = lip.LIPParams(step_time=jnp.float32(0.5), com_height=np.float64(1.02),
+                      v_bounds=np.array([-0.1, 1.0]))
+    ref = lip.LIPParams(step_time=0.5)
+    assert p == ref and hash(p) == hash(ref) and isinstance(p.step_time, float)
+    with pytest.raises(ValueError, match="step_time"):
+        lip.LIPParams(step_time=jnp.float32(-0.4))

@@ -212,3 +212,12 @@ def test_loss_weights_checked():
     with pytest.raises(TypeError, match="total_loss: weights must be a LossWeights"):
         L.total_loss(_Z7[None], jnp.ones((1, 8, 2)), jnp.zeros((1, 16)), jnp.zeros((1, 16)),
                      {"kl": 1.0})
+
+
+def test_loss_weights_may_be_traced():
+    # an annealed / swept weight under jit or vmap is an array leaf: not range-checked
+    w = jax.jit(lambda beta: L.LossWeights(kl=beta).kl * 2.0)(0.5)
+    assert float(w) == 1.0
+    assert L.LossWeights(kl=jnp.float32(0.25)).kl == 0.25  # a concrete 0-d array is a number
+    with pytest.raises(ValueError, match="kl"):
+        L.LossWeights(kl=jnp.float32(-1.0))

@@ -395,3 +395,10 @@ def test_points_and_matrices_accept_array_likes():
     np.testing.assert_allclose(zt.linear_map([[2.0, 0.0], [0.0, 3.0]], _BOX).generators,
                                [[2.0, 0.0], [0.0, 3.0]])
     np.testing.assert_allclose(zt.linear_map(np.eye(2), _BOX).generators, np.eye(2))
+
+
+def test_point_lists_of_tracers_accepted_under_jit():
+    out = jax.jit(lambda a, b: zt.translate(_BOX, [a, b]).center)(1.0, 2.0)
+    np.testing.assert_allclose(out, [1.0, 2.0])
+    m = jax.jit(lambda a: zt.margin(_BOX, [a, 0.0]))(3.0)
+    assert float(m) == pytest.approx(2.0)

@@ -16,8 +16,18 @@ import jax.numpy as jnp
 import numpy as np
 
 
+def _scalar(value):
+    """A concrete 0-d numpy/jax array as its Python number (tracers and others unchanged)."""
+    if (getattr(value, "shape", None) == () and hasattr(value, "item")
+            and not isinstance(value, jax.core.Tracer)):
+        return value.item()
+    return value
+
+
 def static_int(owner: str, name: str, value, lo: int | None = None) -> int:
-    """``value`` as a Python int (numpy ints accepted, bools and floats not), ``>= lo``."""
+    """``value`` as a Python int (numpy ints and 0-d integer arrays accepted, bools and
+    floats not), ``>= lo``."""
+    value = _scalar(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{owner}: {name} must be an int"
                         + ("" if lo is None else f" >= {lo}") + f", got {value!r}")
@@ -33,6 +43,7 @@ def finite_real(owner: str, name: str, value, lo: float | None = None,
     passes when ``optional``."""
     if value is None and optional:
         return None
+    value = _scalar(value)
     what = ("None or " if optional else "") + "a finite number" + (
         "" if lo is None else f" {'>' if strict else '>='} {lo}")
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -45,7 +56,10 @@ def finite_real(owner: str, name: str, value, lo: float | None = None,
 
 
 def real_pair(owner: str, name: str, value, ordered: bool = True) -> tuple[float, float]:
-    """``value`` as a tuple of two finite floats (``low <= high`` when ``ordered``)."""
+    """``value`` as a tuple of two finite floats (``low <= high`` when ``ordered``); a
+    concrete 1-D numpy/jax array of two numbers is accepted like a tuple."""
+    if hasattr(value, "shape") and not isinstance(value, jax.core.Tracer):
+        value = tuple(np.asarray(value).tolist()) if np.ndim(value) == 1 else value
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != 2:
         raise TypeError(f"{owner}: {name} must be a pair of numbers (low, high), got {value!r}")
     lo, hi = (finite_real(owner, f"{name}[{i}]", v) for i, v in enumerate(value))
@@ -59,7 +73,9 @@ def shaped(owner: str, name: str, x, trailing: tuple[int | None, ...],
     """``x`` as a jax array whose last axes are ``trailing`` (``None``: any length), with
     any leading axes when ``batch``, none otherwise. Lists, tuples, numpy arrays and
     tracers are accepted; only the static shape is read."""
-    shape = tuple(np.shape(x))  # np: jnp.shape of a list is deprecated; tracers have .shape
+    if not hasattr(x, "shape"):  # lists/tuples (of numbers or tracers) become arrays first
+        x = jnp.asarray(x)
+    shape = tuple(x.shape)
     k = len(trailing)
     ok = len(shape) >= k if batch else len(shape) == k
     ok = ok and all(t is None or s == t for s, t in zip(shape[len(shape) - k:], trailing))

@@ -193,7 +193,9 @@ class LossWeights:
     + w_g L_G + w_end L_end + w_contain L_contain`` (DESIGN §5: the paper's six are 1).
 
     ``end`` only applies to PPN (its endpoint head); ``contain`` is zonojax's addition.
-    Every field must be a finite number >= 0 (stored as a float).
+    Every field given as a Python/numpy number must be finite and >= 0 (stored as a float);
+    array or traced fields (a KL weight annealed or swept under ``jit``/``vmap``) are not
+    checked.
     """
 
     kl: float = 1.0
@@ -209,7 +211,11 @@ class LossWeights:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            value = finite_real("LossWeights", f.name, getattr(self, f.name), lo=0.0)
+            value = getattr(self, f.name)
+            if hasattr(value, "shape") and (value.shape != ()
+                                            or isinstance(value, jax.core.Tracer)):
+                continue  # traced or batched weights
+            value = finite_real("LossWeights", f.name, value, lo=0.0)
             object.__setattr__(self, f.name, value)
 
 

@@ -293,8 +293,9 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
     if not isinstance(env, EnvConfig):
         raise TypeError(f"{o}: env must be an EnvConfig, got {type(env).__name__}")
     if not isinstance(crowd_model, CrowdModel):
-        raise TypeError(f"{o}: crowd_model must be a CrowdModel, got "
-                        f"{type(crowd_model).__name__}")
+        got = f"{type(crowd_model).__module__}.{type(crowd_model).__qualname__}"
+        raise TypeError(f"{o}: crowd_model must be a zonojax.sim.evaluate.CrowdModel (e.g. "
+                        f"make_crowd('social_force')), got {got}")
     if not isinstance(planner, Planner):
         raise TypeError(f"{o}: planner must be a Planner, got {type(planner).__name__}")
     chunk = static_int(o, "chunk", chunk, lo=1)
@@ -456,10 +457,11 @@ def time_planner(planner: Planner, observations, carries, pairs, key=None,
         raise ValueError(f"{o}: pairs must have shape (M, 2), got {pairs.shape}")
     pairs = pairs.astype(int).reshape(-1, 2)
     n_b, n_t = jax.tree.leaves(observations)[0].shape[:2]
-    if pairs.size and not (np.all((pairs[:, 0] >= 0) & (pairs[:, 0] < n_b))
-                           and np.all((pairs[:, 1] >= 0) & (pairs[:, 1] < n_t))):
+    bad = ~(((pairs[:, 0] >= 0) & (pairs[:, 0] < n_b))
+            & ((pairs[:, 1] >= 0) & (pairs[:, 1] < n_t)))
+    if bad.any():
         raise ValueError(f"{o}: pairs must index trials in [0, {n_b}) and steps in [0, {n_t}), "
-                         f"got {pairs.tolist()[:5]}")
+                         f"got {pairs[bad].tolist()[:5]}")
 
     def pick(tree, i, j):
         return jax.tree.map(lambda x: jnp.asarray(x[i, j]), tree)

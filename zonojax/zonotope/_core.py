@@ -14,8 +14,9 @@ import operator
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
+
+from zonojax._checks import shaped
 
 # Generators shorter than this (metres) are treated as absent: their normal is undefined.
 DEGENERATE_LENGTH = 1e-9
@@ -69,10 +70,7 @@ def _check(z: Zonotope) -> None:
 def _as_point(fn: str, name: str, p) -> jax.Array:
     """``p`` as an array of shape ``(..., 2)``; lists, tuples and numpy arrays are
     accepted like ``jnp`` functions accept them, and the shape is checked statically."""
-    shape = np.shape(p)  # jnp.shape of a list is deprecated; tracers have .shape
-    if len(shape) < 1 or shape[-1] != 2:
-        raise ValueError(f"{fn}: {name} must have shape (..., 2), got {shape}")
-    return jnp.asarray(p)
+    return shaped(fn, name, p, (2,))
 
 
 def _at_least_one_generator(z: Zonotope) -> Zonotope:
@@ -105,10 +103,7 @@ def minkowski_sum(a: Zonotope, b: Zonotope) -> Zonotope:
 def linear_map(matrix: jax.Array, z: Zonotope) -> Zonotope:
     """Image ``M Z = <M c, M G>`` under ``matrix: (..., 2, 2)``."""
     _check(z)
-    shape = np.shape(matrix)
-    if len(shape) < 2 or shape[-2:] != (2, 2):
-        raise ValueError(f"linear_map: matrix must have shape (..., 2, 2), got {shape}")
-    matrix = jnp.asarray(matrix)
+    matrix = shaped("linear_map", "matrix", matrix, (2, 2))
     return Zonotope(
         jnp.einsum("...ij,...j->...i", matrix, z.center),
         jnp.einsum("...ij,...jk->...ik", matrix, z.generators),

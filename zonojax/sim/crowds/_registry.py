@@ -66,7 +66,9 @@ def default_params(name: str, **kwargs) -> Any:
                          "horizon, max_agents)")
     if name == "sgan":
         return _sgan.load_sgan(**kwargs)
-    return get_model(name).params_type(**kwargs)
+    params = get_model(name).params_type(**kwargs)
+    check = getattr(params, "check_values", None)
+    return params if check is None else check()
 
 
 def step(params, state, robot_history, key):

@@ -47,8 +47,11 @@ class SocialForceParams:
     ``substeps`` explicit Euler sub-steps per 0.4 s step (semi-implicit: velocity first).
     Near its goal a pedestrian's desired speed drops to ``distance / tau`` (it stops there).
 
-    Ranges (checked at construction for Python/numpy numbers; array or traced leaves, as
-    ``jax`` transformations rebuild the pytree with, are not checked): ``tau > 0`` s,
+    Ranges (``substeps`` is checked at construction; the other fields when a step, or
+    ``check_values``, reads them as Python/numpy numbers: array or traced leaves are not
+    checked, and construction stays free of checks because ``jax.tree.map`` and
+    transformations rebuild this pytree with arbitrary leaves, e.g. ``0`` in ``in_axes``
+    specs or parameter differences): ``tau > 0`` s,
     ``v0 >= 0`` m^2/s^2 (0: no interaction), ``sigma > 0`` m, ``dt_ellipse >= 0`` s,
     ``0 <= fov_deg <= 360``, ``0 <= c_out <= 1``, ``max_speed_factor > 0``,
     ``robot_v0 >= 0``, ``substeps`` an int ``>= 1``.
@@ -65,7 +68,11 @@ class SocialForceParams:
     substeps: int = struct.field(pytree_node=False, default=4)
 
     def __post_init__(self):
-        static_int("SocialForceParams", "substeps", self.substeps, lo=1)
+        static_int("SocialForceParams", "substeps", self.substeps, lo=1)  # static: kept by rebuilds
+
+    def check_values(self) -> SocialForceParams:
+        """``self`` if every number-valued field lies in its range, else ``ValueError`` /
+        ``TypeError`` naming the field (array and traced fields are skipped)."""
         for name, lo, strict, hi in _SF_RANGES:
             value = getattr(self, name)
             if isinstance(value, (bool, str, bytes, complex)):
@@ -76,6 +83,7 @@ class SocialForceParams:
                 if hi is not None and not value <= hi:
                     raise ValueError(f"SocialForceParams: {name} must be a finite number in "
                                      f"[{lo}, {hi}], got {value!r}")
+        return self
 
 
 # (field, lower bound, strict, upper bound)
@@ -112,7 +120,7 @@ def social_force_step(params: SocialForceParams, state: CrowdState, robot_histor
                       key) -> CrowdState:
     """One 0.4 s step of the social force model (deterministic; ``key`` unused)."""
     del key
-    p = params
+    p = params.check_values()
     n = check_state("crowds.social_force_step", state)
     rh = check_robot_history(robot_history)
     dt = DT / p.substeps

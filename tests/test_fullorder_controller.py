@@ -180,6 +180,7 @@ def test_controller_config_fields_are_checked(kw, err, match):
 def test_controller_config_stores_hashable_tuples():
     c = ControllerConfig(kp=[800, 400, 800, 800, 1000, 600], kd=np.full(6, 10.0))
     assert c.kp == CFG.kp and c.kd == (10.0,) * 6
+    assert ControllerConfig(kd=jnp.full(6, 10.0)).kd == (10.0,) * 6  # a jax array too
     hash(c)  # a static jit argument: a list field would make it unhashable
     assert ControllerConfig() == CFG
 

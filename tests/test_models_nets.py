@@ -281,6 +281,11 @@ def test_empty_batches_give_empty_outputs():
 def test_sample_latent_arguments():
     assert sample_latent(jax.random.PRNGKey(0), 3).shape == (3, LATENT_DIM)
     assert sample_latent(jax.random.PRNGKey(0), [2, 1]).shape == (2, 1, LATENT_DIM)
+    # concrete integer arrays, as from np.shape arithmetic
+    assert sample_latent(jax.random.PRNGKey(0), np.array([3])).shape == (3, LATENT_DIM)
+    assert sample_latent(jax.random.PRNGKey(0), np.array(2)).shape == (2, LATENT_DIM)
+    with pytest.raises(TypeError, match=r"sample_latent: shape\[0\] must be an int"):
+        sample_latent(jax.random.PRNGKey(0), np.array([1.5]))
     with pytest.raises(TypeError, match="sample_latent: shape must be an int or a tuple"):
         sample_latent(jax.random.PRNGKey(0), "3")
     with pytest.raises(TypeError, match=r"sample_latent: shape\[0\] must be an int"):

@@ -352,6 +352,8 @@ def test_work_queue_rejects_bad_lanes(nets):
     prob = mpc.random_problem(np.random.default_rng(3), pp, ep, 2, P, goal=(8.0, 2.0))
     with pytest.raises(ValueError, match="lanes"):
         mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=0)
+    with pytest.raises(TypeError, match="solve_batch: lanes must be an int"):
+        mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=2.7)  # not 2
 
 
 def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):

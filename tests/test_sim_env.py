@@ -191,6 +191,8 @@ def test_env_config_pairs_are_coerced_to_hashable_float_tuples():
     assert cfg.goal == (10.0, 10.0) and cfg.start_y == (0.0, 13.0)
     assert all(type(v) is float for v in cfg.goal + cfg.start_y + cfg.ped_speed)
     assert cfg == E.EnvConfig() and hash(cfg) == hash(E.EnvConfig())
+    # a jax array too (float32: values exact in binary)
+    assert E.EnvConfig(ped_speed=jnp.array([0.5, 1.25])).ped_speed == (0.5, 1.25)
 
 
 def test_observe_and_push_history_arguments():

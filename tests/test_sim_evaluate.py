@@ -230,6 +230,8 @@ def test_esn_mpc_work_queue_step_matches_per_trial_solves():
     np.testing.assert_array_equal(b.robot[done], s.robot[done])
     with pytest.raises(ValueError, match="lanes"):
         V.esn_mpc(ppn, esn, coupled=False, lanes=4)
+    with pytest.raises(TypeError, match="esn_mpc: lanes must be an int"):
+        V.esn_mpc(ppn, esn, lanes=2.7)  # not 2
 
 
 SHARD_SCRIPT = textwrap.dedent("""

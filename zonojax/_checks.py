@@ -37,6 +37,29 @@ def static_int(owner: str, name: str, value, lo: int | None = None) -> int:
     return value
 
 
+def static_bool(owner: str, name: str, value) -> bool:
+    """``value`` as a Python bool (numpy bools and 0-d bool arrays accepted; ints and strings
+    not)."""
+    value = _scalar(value)
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{owner}: {name} must be a bool, got {value!r}")
+    return bool(value)
+
+
+def broadcastable(owner: str, name: str, shape: tuple, target: tuple, what: str,
+                  onto: bool = False) -> None:
+    """Raise ``ValueError`` unless ``shape`` broadcasts against ``target`` (``onto``: to
+    exactly ``target``); ``what`` names the target in the message."""
+    shape, target = tuple(shape), tuple(target)
+    try:
+        ok = jnp.broadcast_shapes(shape, target) == target or not onto
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"{owner}: {name} shape {shape} does not broadcast "
+                         f"{'to' if onto else 'against'} {what} {target}")
+
+
 def finite_real(owner: str, name: str, value, lo: float | None = None,
                 strict: bool = False, optional: bool = False) -> float | None:
     """``value`` as a finite Python float, ``> lo`` (``strict``) or ``>= lo``; ``None``

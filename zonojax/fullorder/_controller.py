@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from zonojax._checks import finite_real, static_int
+from zonojax._checks import finite_real, static_bool, static_int
 from zonojax.fullorder._kinematics import (
     MOTORS,
     SERIAL_JOINTS,
@@ -51,11 +51,13 @@ from zonojax.fullorder._kinematics import (
     quat_to_mat,
     rot_z,
 )
-from zonojax.fullorder._model import flag
 
 
 def _gains(owner: str, name: str, value, n: int) -> tuple[float, ...]:
-    """``value`` as a tuple of ``n`` finite floats >= 0."""
+    """``value`` as a tuple of ``n`` finite floats >= 0 (a sequence, or a concrete 1-D
+    numpy/jax array)."""
+    if isinstance(value, jax.Array) and not isinstance(value, jax.core.Tracer):
+        value = np.asarray(value)
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise TypeError(f"{owner}: {name} must be a sequence of {n} gains, got {value!r}")
     if np.ndim(value) != 1 or len(value) != n:
@@ -116,7 +118,7 @@ class ControllerConfig:
         for name, n in (("kp", 6), ("kd", 6), ("kd_torso", 3)):
             set_(name, _gains(owner, name, getattr(self, name), n))
         set_("ik_iterations", static_int(owner, "ik_iterations", self.ik_iterations, lo=1))
-        set_("omega_measured", flag(owner, "omega_measured", self.omega_measured))
+        set_("omega_measured", static_bool(owner, "omega_measured", self.omega_measured))
 
     def alip_lateral(self) -> float:
         """``l*`` of the periodic lateral gait: ``0.5 W w sinh(wT) / (1 + cosh(wT))`` (m/s)."""

@@ -93,8 +93,6 @@ def rot_z(yaw: jax.Array) -> jax.Array:
 def _float_array(owner: str, name: str, x, shape: tuple[int, ...]) -> jax.Array:
     """``x`` (array-like or tracer) of exactly ``shape`` as a floating jax array (integer
     input is promoted to the default float); ``ValueError`` naming ``owner`` otherwise."""
-    if isinstance(x, (list, tuple)):  # jnp.shape of a list is deprecated in JAX
-        x = jnp.asarray(x)
     x = shaped(owner, name, x, shape, batch=False)
     return x if jnp.issubdtype(x.dtype, jnp.inexact) else x.astype(float)
 

@@ -15,21 +15,13 @@ import os
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
-from zonojax._checks import finite_real, static_int
+from zonojax._checks import finite_real, static_bool, static_int
 
 ENV_VAR = "ZONOJAX_DIGIT_MODEL"
 
 #: Contact pairs kept by :func:`adapt_spec` (geom1, geom2); all other pairs are dropped.
 KEPT_PAIRS = (("right-foot", "floor"), ("left-foot", "floor"))
-
-
-def flag(owner: str, name: str, value) -> bool:
-    """``value`` as a Python bool (numpy bools accepted; ints and strings not)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{owner}: {name} must be a bool, got {value!r}")
-    return bool(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +51,7 @@ class ModelConfig:
         set_("ls_iterations", static_int(owner, "ls_iterations", self.ls_iterations, lo=1))
         if self.solver not in ("newton", "cg"):
             raise ValueError(f"{owner}: solver must be 'newton' or 'cg', got {self.solver!r}")
-        set_("keep_toe_rod_contacts", flag(owner, "keep_toe_rod_contacts",
+        set_("keep_toe_rod_contacts", static_bool(owner, "keep_toe_rod_contacts",
                                            self.keep_toe_rod_contacts))
 
 

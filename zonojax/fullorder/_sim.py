@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from zonojax._checks import finite_real, real_pair, static_int
+from zonojax._checks import finite_real, real_pair, static_bool, static_int
 from zonojax.fullorder._controller import (
     Command,
     ControllerConfig,
@@ -36,7 +36,7 @@ from zonojax.fullorder._controller import (
     measure,
     standing_qpos,
 )
-from zonojax.fullorder._model import ModelConfig, flag, load_model
+from zonojax.fullorder._model import ModelConfig, load_model
 from zonojax.fullorder._plans import contact_times
 from zonojax.lip import LIPParams, rollout
 
@@ -86,7 +86,7 @@ class TrialConfig:
                              f"{self.push_window!r}")
         set_("push_window", (lo, hi))
         set_("v_lead", static_int(owner, "v_lead", self.v_lead, lo=0))
-        set_("lead_in", flag(owner, "lead_in", self.lead_in))
+        set_("lead_in", static_bool(owner, "lead_in", self.lead_in))
         set_("log_every", static_int(owner, "log_every", self.log_every, lo=1))
 
 

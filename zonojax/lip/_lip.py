@@ -57,20 +57,15 @@ class LIPParams:
         return jnp.array([self.u_f_bounds[1], self.u_dtheta_bounds[1]])
 
 
-def _array(x):
-    # lists and tuples become arrays before ``shaped`` reads their shape
-    return x if hasattr(x, "shape") else jnp.asarray(x)
-
-
 def _state(owner: str, name: str, x, batch: bool = True) -> jax.Array:
     """``x`` as a floating array of shape ``(..., 4)`` (``(4,)`` without ``batch``)."""
-    x = shaped(f"lip.{owner}", name, _array(x), (4,), batch=batch)
+    x = shaped(f"lip.{owner}", name, x, (4,), batch=batch)
     return x.astype(jnp.result_type(x.dtype, float))
 
 
 def _inputs(owner: str, name: str, u, trailing=(2,), batch: bool = True) -> jax.Array:
     """``u`` as a floating array of shape ``(..., 2)`` (``trailing`` without ``batch``)."""
-    u = shaped(f"lip.{owner}", name, _array(u), trailing, batch=batch)
+    u = shaped(f"lip.{owner}", name, u, trailing, batch=batch)
     return u.astype(jnp.result_type(u.dtype, float))
 
 

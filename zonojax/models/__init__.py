@@ -12,6 +12,7 @@ from zonojax.models._eval import (
 )
 from zonojax.models._networks import (
     ESN,
+    FUTURE_LEN,
     LATENT_DIM,
     MLP,
     N_GENERATORS,
@@ -43,6 +44,7 @@ from zonojax.models._workflow import check_subset, evaluate_holdout, train_holdo
 
 __all__ = [
     "ESN",
+    "FUTURE_LEN",
     "LATENT_DIM",
     "MLP",
     "N_GENERATORS",

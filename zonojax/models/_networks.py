@@ -52,13 +52,17 @@ from collections.abc import Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from zonojax._checks import shaped, static_int
 from zonojax.zonotope import Zonotope
 
 N_ZONOTOPES = 7
 N_GENERATORS = 4
-OBS_LEN = 8
+OBS_LEN = 8  # observed past positions (0.4 s apart, the last is the current one)
+# the future a CVAE is trained on: the current position and the next 7, whose 7 step
+# midpoints the 7 zonotopes cover; ESN's neighbour points have the same length
+FUTURE_LEN = N_ZONOTOPES + 1
 LATENT_DIM = 16
 
 
@@ -89,16 +93,11 @@ def _to_zonotopes(raw: jax.Array, velocity: jax.Array) -> Zonotope:
     return Zonotope(center, jnp.swapaxes(gens, -1, -2))
 
 
-def _array(x):
-    # lists and tuples become arrays before ``shaped`` reads their shape
-    return x if hasattr(x, "shape") else jnp.asarray(x)
-
-
 def check_batch(owner: str, arrays: dict, trailing: dict) -> dict:
     """The arrays of ``arrays`` (name -> array-like) as jax arrays, each with the trailing
     shape ``trailing[name]`` (see :func:`zonojax._checks.shaped`) and all with the same
     leading (batch) shape; ``ValueError`` naming ``owner`` and the argument otherwise."""
-    out = {k: shaped(owner, k, _array(v), trailing[k]) for k, v in arrays.items()}
+    out = {k: shaped(owner, k, v, trailing[k]) for k, v in arrays.items()}
     batches = {k: v.shape[:v.ndim - len(trailing[k])] for k, v in out.items()}
     if len(set(batches.values())) > 1:
         got = ", ".join(f"{k} {v.shape}" for k, v in out.items())
@@ -109,7 +108,7 @@ def check_batch(owner: str, arrays: dict, trailing: dict) -> dict:
 
 def observed_velocity(past: jax.Array) -> jax.Array:
     """``(..., 8, 2)`` past -> ``(..., 2)`` last observed displacement (m per 0.4 s step)."""
-    past = shaped("models.observed_velocity", "past", _array(past), (OBS_LEN, 2))
+    past = shaped("models.observed_velocity", "past", past, (OBS_LEN, 2))
     return past[..., -1, :] - past[..., -2, :]
 
 
@@ -117,6 +116,8 @@ def sample_latent(key: jax.Array, shape: int | tuple[int, ...] = (), scale: floa
                   dtype=jnp.float32) -> jax.Array:
     """``z ~ N(0, scale^2 I)`` of shape ``shape + (16,)`` (an int ``n`` means ``(n,)``);
     ``scale = 0`` gives the prior mean."""
+    if hasattr(shape, "ndim") and shape.ndim <= 1 and not isinstance(shape, jax.core.Tracer):
+        shape = tuple(np.atleast_1d(np.asarray(shape)).tolist())  # concrete array of ints
     if isinstance(shape, numbers.Integral) and not isinstance(shape, bool):
         shape = (shape,)
     if isinstance(shape, (str, bytes)) or not isinstance(shape, Sequence):
@@ -187,13 +188,13 @@ class ESN(nn.Module):
         self.D_latent = MLP((128, 64, 128, N_ZONOTOPES * (2 + 2 * N_GENERATORS)))
 
     def condition(self, goal, neighbor_points, ego_next):
-        flat = neighbor_points.reshape(neighbor_points.shape[:-2] + (OBS_LEN * 2,))
+        flat = neighbor_points.reshape(neighbor_points.shape[:-2] + (FUTURE_LEN * 2,))
         return jnp.concatenate(
             [self.E_goal(goal), self.E_future(flat), self.E_nxt(ego_next)], axis=-1
         )
 
     def encode(self, cond, future):
-        flat = future.reshape(future.shape[:-2] + (OBS_LEN * 2,))
+        flat = future.reshape(future.shape[:-2] + (FUTURE_LEN * 2,))
         mu, logvar = jnp.split(
             self.E_latent(jnp.concatenate([cond, self.E_traj(flat)], -1)), 2, -1
         )
@@ -222,8 +223,8 @@ def init_esn(key: jax.Array):
     """Random ESN parameters (a pytree ``{'params': {...}}``)."""
     k1, k2 = jax.random.split(key)
     return ESN().init(
-        k1, jnp.zeros((1, 2)), jnp.zeros((1, OBS_LEN, 2)), jnp.zeros((1, 2)),
-        jnp.zeros((1, OBS_LEN, 2)), k2,
+        k1, jnp.zeros((1, 2)), jnp.zeros((1, FUTURE_LEN, 2)), jnp.zeros((1, 2)),
+        jnp.zeros((1, FUTURE_LEN, 2)), k2,
     )
 
 
@@ -266,7 +267,7 @@ def esn_predict(params, goal: jax.Array, neighbor_points: jax.Array, ego_next: j
     """
     a = check_batch("models.esn_predict", {"goal": goal, "neighbor_points": neighbor_points,
                                     "ego_next": ego_next, "z": z},
-                    {"goal": (2,), "neighbor_points": (OBS_LEN, 2), "ego_next": (2,),
+                    {"goal": (2,), "neighbor_points": (FUTURE_LEN, 2), "ego_next": (2,),
                      "z": (LATENT_DIM,)})
     return ESN().apply(params, a["goal"], a["neighbor_points"], a["ego_next"], a["z"],
                        method=ESN.predict)

@@ -26,9 +26,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from zonojax._checks import shaped, static_int
+from zonojax._checks import broadcastable, shaped, static_int
 from zonojax.data import Windows
-from zonojax.models._networks import LATENT_DIM, OBS_LEN, _array, ppn_predict
+from zonojax.models._networks import FUTURE_LEN, LATENT_DIM, OBS_LEN, ppn_predict
 from zonojax.zonotope import Zonotope
 
 __all__ = [
@@ -75,14 +75,16 @@ def predict_neighbors(ppn_params, neighbors_past: jax.Array, neighbors_mask: jax
     otherwise, and for trailing shapes other than the above.
     """
     own = "models.predict_neighbors"
-    neighbors_past = shaped(own, "neighbors_past", _array(neighbors_past), (None, OBS_LEN, 2))
-    neighbors_mask = shaped(own, "neighbors_mask", _array(neighbors_mask), (None,))
-    ego_next = shaped(own, "ego_next", _array(ego_next), (2,))
+    neighbors_past = shaped(own, "neighbors_past", neighbors_past, (None, OBS_LEN, 2))
+    neighbors_mask = shaped(own, "neighbors_mask", neighbors_mask, (None,))
+    ego_next = shaped(own, "ego_next", ego_next, (2,))
     slots = neighbors_past.shape[:-2]  # (..., K)
-    _broadcasts_to(own, "neighbors_mask", neighbors_mask.shape, slots)
-    _broadcasts_to(own, "ego_next's batch", ego_next.shape[:-1], slots[:-1])
+    broadcastable(own, "neighbors_mask", neighbors_mask.shape, slots, "the neighbours'",
+                  onto=True)
+    broadcastable(own, "ego_next's batch", ego_next.shape[:-1], slots[:-1],
+                  "the neighbours'", onto=True)
     if z is not None:
-        z = shaped(own, "z", _array(z), (LATENT_DIM,))
+        z = shaped(own, "z", z, (LATENT_DIM,))
         if z.shape != slots + (LATENT_DIM,):
             raise ValueError(f"{own}: z must have shape {slots + (LATENT_DIM,)} (the "
                              f"neighbours' batch and K, then {LATENT_DIM}), got {z.shape}")
@@ -96,16 +98,6 @@ def predict_neighbors(ppn_params, neighbors_past: jax.Array, neighbors_mask: jax
     pts = jnp.concatenate([cur[..., None, :], centers], axis=-2)  # (..., K, 8, 2)
     m = jnp.asarray(neighbors_mask, pts.dtype)[..., None, None]
     return Zonotope(centers, zon.generators), jnp.sum(pts * m, axis=-3)
-
-
-def _broadcasts_to(owner: str, name: str, shape: tuple, target: tuple) -> None:
-    try:
-        ok = jnp.broadcast_shapes(shape, target) == tuple(target)
-    except ValueError:
-        ok = False
-    if not ok:
-        raise ValueError(f"{owner}: {name} shape {shape} does not broadcast to the "
-                         f"neighbours' {tuple(target)}")
 
 
 def neighbor_points_ground_truth(w: Windows) -> np.ndarray:
@@ -145,13 +137,13 @@ def esn_arrays(w: Windows, ppn_params=None, chunk: int = 4096,
                 jnp.asarray(w.neighbors_mask[sl, :k]), jnp.asarray(w.next_disp[sl]))
             parts.append(np.asarray(pts))
         neighbor_points = (np.concatenate(parts) if parts
-                           else np.zeros((0, 8, 2), np.float32))
+                           else np.zeros((0, FUTURE_LEN, 2), np.float32))
     else:
         neighbor_points = np.asarray(neighbor_points)
-        want = (len(w), OBS_LEN, 2)
+        want = (len(w), FUTURE_LEN, 2)
         if neighbor_points.shape != want:
             raise ValueError(f"models.esn_arrays: neighbor_points must have shape {want} "
-                             f"(one row per window with neighbours, then {OBS_LEN} points x "
+                             f"(one row per window with neighbours, then {FUTURE_LEN} points x "
                              f"2), got {neighbor_points.shape}")
     return {
         "goal": w.goal.astype(np.float32),

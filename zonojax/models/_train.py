@@ -15,9 +15,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from zonojax._checks import finite_real, real_pair, static_int
+from zonojax._checks import finite_real, real_pair, static_bool, static_int
 from zonojax.models._networks import (
     ESN,
+    FUTURE_LEN,
     LATENT_DIM,
     OBS_LEN,
     PPN,
@@ -87,9 +88,7 @@ class TrainConfig:
         if not fields["scale_range"][0] > 0:
             raise ValueError(f"{own}: scale_range must be (low, high) with 0 < low <= high, "
                              f"got {self.scale_range!r}")
-        if not isinstance(self.rotate, (bool, np.bool_)):
-            raise TypeError(f"{own}: rotate must be a bool, got {self.rotate!r}")
-        fields["rotate"] = bool(self.rotate)
+        fields["rotate"] = static_bool(own, "rotate", self.rotate)
         weights = self.weights
         if isinstance(weights, Mapping):
             try:
@@ -183,9 +182,9 @@ class TrainResult:
 
 
 _SAMPLE_SHAPES = {  # trailing shape of each sample array
-    "ppn": {"past": (OBS_LEN, 2), "robot_next": (2,), "future": (OBS_LEN, 2)},
-    "esn": {"goal": (2,), "neighbor_points": (OBS_LEN, 2), "ego_next": (2,),
-            "future": (OBS_LEN, 2)},
+    "ppn": {"past": (OBS_LEN, 2), "robot_next": (2,), "future": (FUTURE_LEN, 2)},
+    "esn": {"goal": (2,), "neighbor_points": (FUTURE_LEN, 2), "ego_next": (2,),
+            "future": (FUTURE_LEN, 2)},
 }
 
 

@@ -20,7 +20,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from zonojax._checks import finite_real
+from zonojax._checks import broadcastable, finite_real
 from zonojax.zonotope import Zonotope, margin
 
 D1 = 0.1  # desired length of the first generator (m)
@@ -56,10 +56,6 @@ def midpoints(waypoints: jax.Array) -> jax.Array:
     return 0.5 * (waypoints[..., 1:, :] + waypoints[..., :-1, :])
 
 
-def _array(x):
-    return x if hasattr(x, "shape") else jnp.asarray(x)
-
-
 def _zonotope(owner: str, z) -> Zonotope:
     if not isinstance(z, Zonotope):
         raise TypeError(f"losses.{owner}: z must be a zonojax.zonotope.Zonotope, "
@@ -69,17 +65,13 @@ def _zonotope(owner: str, z) -> Zonotope:
 
 def _broadcast(owner: str, name: str, shape: tuple, z: Zonotope, k: int) -> None:
     """Raise unless the batch ``shape[:-k]`` broadcasts against ``z``'s batch."""
-    try:
-        jnp.broadcast_shapes(tuple(shape[:len(shape) - k]), tuple(z.center.shape[:-2]))
-    except ValueError:
-        raise ValueError(f"losses.{owner}: {name} batch shape {tuple(shape[:len(shape) - k])} "
-                         f"does not broadcast against the zonotopes' batch "
-                         f"{tuple(z.center.shape[:-2])}") from None
+    broadcastable(f"losses.{owner}", f"{name} batch", shape[:len(shape) - k],
+                  z.center.shape[:-2], "the zonotopes' batch")
 
 
 def _targets(owner: str, z, t_mid, name: str = "t_mid", extra: int = 0):
     """``(z, t_mid)`` checked: ``t_mid (..., n + extra, 2)`` for ``n`` zonotopes per sample."""
-    z, t = _zonotope(owner, z), _array(t_mid)
+    z, t = _zonotope(owner, z), jnp.asarray(t_mid)
     n = z.center.shape[-2]
     want = (n + extra, 2)
     if t.ndim < 2 or tuple(t.shape[-2:]) != want:
@@ -241,19 +233,19 @@ def total_loss(z: Zonotope, future: jax.Array, mu: jax.Array, logvar: jax.Array,
     if not isinstance(weights, LossWeights):
         raise TypeError(f"losses.total_loss: weights must be a LossWeights, "
                         f"got {type(weights).__name__}")
-    mu, logvar = _array(mu), _array(logvar)
+    mu, logvar = jnp.asarray(mu), jnp.asarray(logvar)
     if mu.ndim < 1 or mu.shape != logvar.shape:
         raise ValueError(f"losses.total_loss: mu and logvar must have the same shape (..., "
                          f"latent), got {mu.shape} and {logvar.shape}")
     _broadcast("total_loss", "mu", mu.shape, z, 1)
     if end_hat is not None:
-        end_hat = _array(end_hat)
+        end_hat = jnp.asarray(end_hat)
         if end_hat.ndim < 1 or end_hat.shape[-1] != 2:
             raise ValueError(f"losses.total_loss: end_hat must have shape (..., 2), "
                              f"got {end_hat.shape}")
         _broadcast("total_loss", "end_hat", end_hat.shape, z, 1)
     if mask is not None:
-        mask = _array(mask)
+        mask = jnp.asarray(mask)
         _broadcast("total_loss", "mask", mask.shape, z, 0)
     t_mid = midpoints(future)
     terms = {

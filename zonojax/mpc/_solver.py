@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from zonojax import lip as lipmod
+from zonojax._checks import static_int
 from zonojax.mpc._nets import network_outputs, prepare
 from zonojax.mpc._problem import (
     BRAKE,
@@ -1071,9 +1072,7 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
                          + ("got a single problem, use solve" if jnp.ndim(problems.x0) == 1
                             else f"got x0 {jnp.shape(problems.x0)}"))
     if lanes is not None:
-        lanes = int(lanes)
-        if lanes < 1:
-            raise ValueError(f"lanes must be a positive int or None, got {lanes}")
+        lanes = static_int("solve_batch", "lanes", lanes, lo=1)
     if active is not None:
         b = problems.x0.shape[0]
         active = jnp.asarray(active)

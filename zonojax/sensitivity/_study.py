@@ -126,7 +126,7 @@ def layer_names(problem: mpc.MPCProblem) -> list[tuple[str, str]]:
 
 
 def _layer_tangent(problem: mpc.MPCProblem, net: str, module: str) -> mpc.MPCProblem:
-    _check_layer("layer_sensitivity", problem, net, module)
+    # (net, module) comes from layer_names, so it exists
     zero = jax.tree_util.tree_map(jnp.zeros_like, problem)
 
     def scaled(params):
@@ -213,8 +213,8 @@ def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,
         if np.ndim(grid) != 1 or np.size(grid) == 0:
             raise ValueError(f"{own}: {name} must be a non-empty 1-D sequence of coordinates, "
                              f"got shape {np.shape(grid)}")
-    velocity = shaped(own, "velocity", jnp.asarray(velocity), (2,), batch=False)
-    vel = jnp.asarray(velocity, problem.ped_history.dtype) * 0.4
+    velocity = shaped(own, "velocity", velocity, (2,), batch=False)
+    vel = velocity.astype(problem.ped_history.dtype) * 0.4
     offsets = vel * jnp.arange(-7, 1, dtype=vel.dtype)[:, None]  # (8, 2)
     gx, gy = np.meshgrid(np.asarray(xs), np.asarray(ys))
     pts = jnp.asarray(np.stack([gx.ravel(), gy.ravel()], -1), problem.ped_history.dtype)

@@ -28,7 +28,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from zonojax._checks import finite_real, real_pair, shaped, static_int
 from zonojax.lip import LIPParams
@@ -114,9 +113,9 @@ class EnvConfig:
             setf(name, finite_real(o, name, getattr(self, name), lo=0.0))
         for name in ("start_x", "start_heading", "start_speed"):
             setf(name, finite_real(o, name, getattr(self, name)))
-        setf("goal", _pair(o, "goal", self.goal, ordered=False))
-        setf("start_y", _pair(o, "start_y", self.start_y))
-        setf("ped_speed", _pair(o, "ped_speed", self.ped_speed))
+        setf("goal", real_pair(o, "goal", self.goal, ordered=False))
+        setf("start_y", real_pair(o, "start_y", self.start_y))
+        setf("ped_speed", real_pair(o, "ped_speed", self.ped_speed))
         if not self.ped_speed[0] >= 0:
             raise ValueError(f"{o}: ped_speed must be (low, high) with 0 <= low <= high, got "
                              f"{self.ped_speed}")
@@ -157,13 +156,6 @@ class Scenario(NamedTuple):
 
 
 _SPAWN_TRIES = 32
-
-
-def _pair(owner, name, value, ordered=True):
-    """``real_pair`` that also takes a numpy array of two numbers."""
-    if isinstance(value, np.ndarray):
-        value = tuple(value.tolist()) if value.ndim == 1 else value
-    return real_pair(owner, name, value, ordered=ordered)
 
 
 def reset(config: EnvConfig, key: jax.Array) -> Scenario:

@@ -67,9 +67,7 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
         if not coupled:
             raise ValueError("lanes: only the coupled esn_mpc planner solves its trials as "
                              "one work queue")
-        if int(lanes) < 1:
-            raise ValueError(f"lanes must be a positive int or None, got {lanes}")
-        lanes = int(lanes)
+        lanes = static_int("esn_mpc", "lanes", lanes, lo=1)
 
     def problem(obs, ppn, esn):  # one trial's, or a batch's (leading axes on obs)
         dt = obs.robot.dtype

@@ -208,5 +208,5 @@ def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
     }
     if solve_time_s is not None:
         out["solve_time_s"] = _quartiles(st)
-        out["solve_hz"] = _quartiles(1.0 / st[np.isfinite(st) & (st > 0)])
+        out["solve_hz"] = _quartiles(1.0 / st)  # NaN stays NaN and is skipped
     return out

@@ -14,7 +14,7 @@ from zonojax._cli_plan import parse_scenario
 def _good():
     track = [[1.0 + 0.1 * k, 2.0] for k in range(8)]
     return {"robot": {"x": 0.0, "y": 0.0, "v": 0.3, "theta": 0.0}, "goal": [5.0, 1.0],
-            "pedestrians": [track], "options": {"max_pedestrians": 8}}
+            "pedestrians": [track], "options": {"max_pedestrians": 10}}
 
 
 @pytest.mark.parametrize("mutate, field", [

@@ -13,7 +13,7 @@ from zonojax.mpc._reference import ReferenceSolver
 
 from mpc_checks import cheapest_feasible_nearby
 
-P = 8
+P = 10  # pedestrian slots: as the 10-pedestrian scenarios below (one program for all)
 CFG = mpc.MPCConfig()
 CFG_TWO_STARTS = mpc.MPCConfig(cold_starts=2)
 CFG_POLISH = mpc.MPCConfig(polish=True)

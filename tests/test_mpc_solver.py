@@ -13,7 +13,12 @@ from zonojax import zonotope as zt
 from zonojax.models import esn_predict, ppn_predict
 from zonojax.mpc import _solver as S
 
-P = 8
+# Pedestrian slots: the same as the fixed 10-pedestrian scenarios of test_mpc_reference.py
+# and the scenario of test_mpc_cli.py, so that the default-config programs compile once in
+# the suite (the shared compilation cache, tests/conftest.py). Random crowds keep their draws
+# of up to 8 pedestrians.
+P = 10
+N_MAX = 8
 CFG = mpc.MPCConfig()
 
 
@@ -158,7 +163,7 @@ def test_no_recompilation_across_crowd_sizes(problems):
 def test_vmap_no_nan_on_edge_cases(nets):
     pp, ep = nets
     rng = np.random.default_rng(11)
-    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, N_MAX + 1)), P,
                                 goal=rng.uniform(-5, 15, 2), edge_cases=True)
              for _ in range(48)]
     # plus NaN input: must come back as a braking plan, not NaN
@@ -292,7 +297,11 @@ def _f64(tree):
         tree)
 
 
-@pytest.mark.parametrize("mode", ["cold", "two_starts", "warm"])
+# Cold starts are covered by "two_starts": the queue runs the same start code for any number
+# of starts (one start as float32 in test_narrow_feasible_interval_solved_like_ipopt and the
+# closed loop's test_esn_mpc_work_queue_step_matches_per_trial_solves); each mode costs two
+# batched compilations (~60 s here).
+@pytest.mark.parametrize("mode", ["two_starts", "warm"])
 def test_work_queue_matches_vmap(nets, mode):
     """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives at least 90 % of the
     problems the lockstep vmap's plan within 1e-8 (float64; batched kernels reassociate
@@ -338,7 +347,7 @@ def test_work_queue_matches_vmap(nets, mode):
         if mode == "warm":
             with pytest.raises(ValueError, match="active"):
                 mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active[:-1]))
-        if mode == "cold":  # other crowds, same shapes: no recompilation
+        if mode == "two_starts":  # other crowds, same shapes: no recompilation
             before = S._solve_batch_jit._cache_size()
             other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, p_max,
                                                            goal=(8.0, 2.0), dtype=jnp.float64)
@@ -416,7 +425,7 @@ def test_polish_never_worse_than_the_first_pass(nets):
     each batched compilation (~45 s here) is done once in the suite."""
     pp, ep = nets
     rng = np.random.default_rng(31)
-    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, P + 1)), P,
+    probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, N_MAX + 1)), P,
                                 goal=rng.uniform(-5, 15, 2)) for _ in range(12)]
     cfg = mpc.MPCConfig(max_iter=6, polish=True)
     plain = dataclasses.replace(cfg, polish=False)

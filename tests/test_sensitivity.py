@@ -119,16 +119,18 @@ def test_weight_sensitivity_matches_resolving(problem):
 
 @pytest.mark.slow
 def test_heatmap_values_equal_direct_solves(problem):
-    xs, ys = np.array([1.5, 3.5]), np.array([4.5])
+    # a 5 x 5 grid, as notebook 05's small settings: one compilation for both
+    xs, ys = np.linspace(1.5, 3.5, 5), np.linspace(3.5, 6.5, 5)
     hm = sens.heatmap(problem, CFG, 0, xs, ys)
     for key in ("u_f", "u_dtheta", "clearance", "grad_norm", "status"):
-        assert hm[key].shape == (1, 2)
+        assert hm[key].shape == (5, 5)
     assert np.all(np.isfinite(hm["u_f"])) and np.all(np.isfinite(hm["grad_norm"]))
-    for j, x in enumerate(xs):
-        hist = problem.ped_history.at[0].set(jnp.broadcast_to(jnp.array([x, 4.5]), (8, 2)))
+    for i, j in [(0, 0), (2, 4), (4, 1)]:  # (row = y, column = x)
+        hist = problem.ped_history.at[0].set(
+            jnp.broadcast_to(jnp.array([xs[j], ys[i]], problem.ped_history.dtype), (8, 2)))
         want = _flat(problem.replace(ped_history=hist))
-        np.testing.assert_allclose([hm["u_f"][0, j], hm["u_dtheta"][0, j],
-                                    hm["clearance"][0, j]], want, atol=1e-4)
+        np.testing.assert_allclose([hm["u_f"][i, j], hm["u_dtheta"][i, j],
+                                    hm["clearance"][i, j]], want, atol=1e-4)
 
 
 @pytest.mark.parametrize("kwargs, err, match", [

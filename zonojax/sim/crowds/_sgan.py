@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from functools import partial
 from pathlib import Path
 
 import flax.linen as nn
@@ -459,6 +460,39 @@ def _cv_future(obs, pred_len):
     return obs[-1] + jnp.arange(1, pred_len + 1)[:, None, None] * d
 
 
+def _scene_errors(params: SGANParams, traj, mask, key, num_samples: int) -> dict:
+    """One padded scene's summed best-of-``num_samples`` errors (m) over its agents."""
+    cfg = params.config
+    o, pl = cfg.obs_len, cfg.pred_len
+    keys = jax.random.split(key, num_samples)
+    fut = jax.vmap(lambda k: generate(params, traj[:o], mask, k))(keys)  # (S, T, N, 2)
+    d = jnp.linalg.norm(fut - traj[o:][None], axis=-1)  # (S, T, N)
+    ade, fde = jnp.mean(d, 1), d[:, -1]  # (S, N)
+    cv = jnp.linalg.norm(_cv_future(traj[:o], pl) - traj[o:], axis=-1)
+    m = mask[None]
+    return {
+        "ade": jnp.min(jnp.sum(jnp.where(m, ade, 0), -1)),
+        "fde": jnp.min(jnp.sum(jnp.where(m, fde, 0), -1)),
+        "ade_agent": jnp.sum(jnp.where(mask, jnp.min(ade, 0), 0)),
+        "fde_agent": jnp.sum(jnp.where(mask, jnp.min(fde, 0), 0)),
+        "cv_ade": jnp.sum(jnp.where(mask, jnp.mean(cv, 0), 0)),
+        "cv_fde": jnp.sum(jnp.where(mask, cv[-1], 0)),
+    }
+
+
+@partial(jax.jit, static_argnames=("num_samples",))
+def _scenes_errors(params: SGANParams, traj, mask, keys, num_samples: int) -> dict:
+    # the parameters are an argument, not constants: one program per shape serves every
+    # holdout (and every call)
+    return jax.vmap(lambda t, m, k: _scene_errors(params, t, m, k, num_samples))(
+        traj, mask, keys)
+
+
+def _chunk_size(scenes: int, chunk: int) -> int:
+    """Scenes per call: ``chunk``, or the next power of two for fewer scenes (few shapes)."""
+    return min(chunk, 1 << max(scenes - 1, 0).bit_length())
+
+
 def evaluate(params: SGANParams, data: SceneBatches, num_samples: int = 20, seed: int = 0,
              chunk: int = 64) -> dict:
     """Best-of-``num_samples`` ADE/FDE (m) of the generator and constant velocity on padded
@@ -466,29 +500,11 @@ def evaluate(params: SGANParams, data: SceneBatches, num_samples: int = 20, seed
     error over the scene's agents); ``ade_agent``/``fde_agent``: the best sample per agent."""
     cfg = params.config
     o, pl = cfg.obs_len, cfg.pred_len
-
-    def scene_err(traj, mask, key):
-        keys = jax.random.split(key, num_samples)
-        fut = jax.vmap(lambda k: generate(params, traj[:o], mask, k))(keys)  # (S, T, N, 2)
-        d = jnp.linalg.norm(fut - traj[o:][None], axis=-1)  # (S, T, N)
-        ade, fde = jnp.mean(d, 1), d[:, -1]  # (S, N)
-        cv = jnp.linalg.norm(_cv_future(traj[:o], pl) - traj[o:], axis=-1)
-        m = mask[None]
-        return {
-            "ade": jnp.min(jnp.sum(jnp.where(m, ade, 0), -1)),
-            "fde": jnp.min(jnp.sum(jnp.where(m, fde, 0), -1)),
-            "ade_agent": jnp.sum(jnp.where(mask, jnp.min(ade, 0), 0)),
-            "fde_agent": jnp.sum(jnp.where(mask, jnp.min(fde, 0), 0)),
-            "cv_ade": jnp.sum(jnp.where(mask, jnp.mean(cv, 0), 0)),
-            "cv_fde": jnp.sum(jnp.where(mask, cv[-1], 0)),
-        }
-
-    batched = jax.jit(jax.vmap(scene_err))
     tot = {k: 0.0 for k in ("ade", "fde", "ade_agent", "fde_agent", "cv_ade", "cv_fde")}
     base = jax.random.key(seed)
     scene_no = 0
     for traj, mask in data.buckets.values():
-        size = min(chunk, traj.shape[0])  # one compiled shape per bucket
+        size = _chunk_size(traj.shape[0], chunk)
         for s in range(0, traj.shape[0], size):
             t, m = traj[s:s + size], mask[s:s + size]
             real = t.shape[0]
@@ -498,7 +514,8 @@ def evaluate(params: SGANParams, data: SceneBatches, num_samples: int = 20, seed
             keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(
                 jnp.arange(scene_no, scene_no + size))
             scene_no += real
-            out = batched(jnp.asarray(t), jnp.asarray(m), keys)
+            out = _scenes_errors(params, jnp.asarray(t), jnp.asarray(m), keys,
+                                 num_samples=num_samples)
             for k in tot:
                 tot[k] += float(jnp.sum(out[k]))
     n = max(data.agents, 1)

@@ -28,6 +28,7 @@ def test_start_frame_rejects_bad_shape():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("fullorder_plans")  # with notebook 06 (test_notebooks.py: GROUPS)
 def test_esn_mpc_plans_are_lip_trajectories_within_bounds():
     from zonojax.fullorder import esn_mpc_plans
 

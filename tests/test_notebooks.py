@@ -5,14 +5,28 @@ from pathlib import Path
 import pytest
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+# Notebooks that compile the same programs as a test module run on that module's xdist
+# worker, one after the other (`pytest -n 2 --dist loadgroup`, as .ci/run), so that the
+# second reuses the first's programs from the suite's compilation cache instead of both
+# compiling them at once: 03 and 05 solve the 4-slot example problem as test_sensitivity.py
+# does, 06 plans as test_fullorder_plans.py does.
+GROUPS = {"03_esn_mpc": "sensitivity", "05_sensitivity": "sensitivity",
+          "06_full_order": "fullorder_plans"}
+
+
+def _param(path):
+    group = GROUPS.get(path.stem)
+    marks = [pytest.mark.xdist_group(group)] if group else []
+    return pytest.param(path, marks=marks, id=path.stem)
 
 
 def test_notebooks_exist():
     assert NOTEBOOKS, "no notebooks found"
+    assert set(GROUPS) <= {p.stem for p in NOTEBOOKS}, "GROUPS names a missing notebook"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
 def test_notebook_executes(path, monkeypatch):
     import nbformat
     from nbclient import NotebookClient

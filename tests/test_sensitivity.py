@@ -13,6 +13,9 @@ from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
 
+# one xdist worker with notebooks 03 and 05 (tests/test_notebooks.py: GROUPS)
+pytestmark = pytest.mark.xdist_group("sensitivity")
+
 # The paper's defaults, as in notebook 05 (which calls the same functions on the same problem:
 # with the suite's shared compilation cache whichever runs second reuses the other's
 # programs). Finite differences re-solve perturbed problems, and one that stopped at the cap

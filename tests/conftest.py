@@ -13,7 +13,11 @@ Compiling is most of the suite's time (tracing, lowering and XLA compiling took 
 compiled more than once: by both xdist workers, again after a release, and in the notebooks'
 kernels (tests share notebook settings on purpose, see ``test_sensitivity.py``). The session
 therefore shares one persistent XLA compilation cache: a fresh temporary folder, removed at
-the end, so every run still compiles every program at least once. Set
+the end, so every run still compiles every program at least once. Tests choose shapes and
+configs that other tests already compile (the MPC tests' 10 pedestrian slots, the heatmap
+test's 5 x 5 grid), and the notebooks that share programs with a test module run on its
+worker after or before it, not at the same time (``xdist_group`` marks, honoured by
+``pytest -n 2 --dist loadgroup`` as in ``.ci/run``; see ``test_notebooks.py``). Set
 ``JAX_COMPILATION_CACHE_DIR`` to use a folder of your own instead (kept), or
 ``ZONOJAX_TEST_COMPILE_CACHE=0`` to compile without one.
 """

@@ -13,6 +13,7 @@ from zonojax._checks import (
     shaped,
     static_bool,
     static_int,
+    step_counts,
 )
 
 
@@ -78,3 +79,11 @@ def test_broadcastable():
         broadcastable("o", "m", (3, 1), (1, 4), "the target", onto=True)
     with pytest.raises(ValueError, match=r"o: m shape \(2,\) does not broadcast against"):
         broadcastable("o", "m", (2,), (3,), "the target")
+
+
+def test_step_counts():
+    np.testing.assert_array_equal(step_counts("o", "b", [0, 3.0, 7], "counts"), [0, 3, 7])
+    assert step_counts("o", "b", np.int64(4), "counts").dtype == np.int32
+    for bad in ([-1, 2], [1.5], [np.nan], ["3"], [1 + 0j]):
+        with pytest.raises(ValueError, match="o: b must be counts"):
+            step_counts("o", "b", bad, "counts")

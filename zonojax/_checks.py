@@ -60,6 +60,16 @@ def broadcastable(owner: str, name: str, shape: tuple, target: tuple, what: str,
                          f"{'to' if onto else 'against'} {what} {target}")
 
 
+def step_counts(owner: str, name: str, value, what: str) -> np.ndarray:
+    """Concrete ``value`` (a number or an array) as int32 whole numbers ``>= 0``;
+    ``ValueError`` saying ``name`` must be ``what`` otherwise."""
+    b = np.asarray(value)
+    if not np.issubdtype(b.dtype, np.number) or np.issubdtype(b.dtype, np.complexfloating) \
+            or not np.all(np.isfinite(b) & (b >= 0) & (b == np.round(b))):
+        raise ValueError(f"{owner}: {name} must be {what}, got {value!r}")
+    return b.astype(np.int32)
+
+
 def finite_real(owner: str, name: str, value, lo: float | None = None,
                 strict: bool = False, optional: bool = False) -> float | None:
     """``value`` as a finite Python float, ``> lo`` (``strict``) or ``>= lo``; ``None``

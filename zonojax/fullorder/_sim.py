@@ -222,11 +222,7 @@ _TOL = 1e-6  # slack of default_plans' bound checks (a float32 argument is ~1e-7
 
 def _concrete_real(owner: str, name: str, x) -> float | None:
     """A scalar argument as a finite float, or ``None`` if it is traced (not checked)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    if isinstance(x, (jax.Array, np.ndarray)) and x.shape == ():
-        x = x.item()
-    return finite_real(owner, name, x)
+    return None if isinstance(x, jax.core.Tracer) else finite_real(owner, name, x)
 
 
 def default_plans(

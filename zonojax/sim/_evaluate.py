@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from zonojax._checks import static_int
+from zonojax._checks import static_int, step_counts
 from zonojax.sim._env import (
     EnvConfig,
     Observation,
@@ -320,10 +320,7 @@ def run_trials(env: EnvConfig, crowd_model: CrowdModel, planner: Planner, key=No
         if b.shape != (n_trials,):
             raise ValueError(f"{o}: budgets must have shape (n_trials,) = ({n_trials},), got "
                              f"{b.shape}")
-        if not np.issubdtype(b.dtype, np.number) or not np.all(
-                np.isfinite(b) & (b >= 0) & (b == np.round(b))):
-            raise ValueError(f"{o}: budgets must be integer step counts >= 0, got {b}")
-        budgets = b.astype(np.int32)
+        budgets = step_counts(o, "budgets", b, "integer step counts >= 0")
     if scenarios is None:
         keys = trial_keys(key, n_trials)
         scenarios = reset_batch(env, keys)

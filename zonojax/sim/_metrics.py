@@ -32,6 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from zonojax._checks import step_counts
+
 N_STATUS = 8
 
 
@@ -88,11 +90,10 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
     integer ``>= 0`` (checked when concrete).
     """
     if budget is not None and not isinstance(budget, jax.core.Tracer):
-        b = np.asarray(budget)
-        if b.shape != () or not np.issubdtype(b.dtype, np.number) or not (
-                np.isfinite(b) and b >= 0 and b == np.round(b)):
-            raise ValueError(f"trial_metrics: budget must be None or an integer >= 0, got "
-                             f"{budget!r}")
+        want = "None or an integer >= 0"
+        if np.ndim(budget) != 0:
+            raise ValueError(f"trial_metrics: budget must be {want}, got {budget!r}")
+        step_counts("trial_metrics", "budget", budget, want)
     n_t = traj.u.shape[0]
     budget = n_t if budget is None else jnp.minimum(budget, n_t)
     pos = traj.robot[:, :2]

@@ -1,6 +1,7 @@
-"""Gradient sensitivity study: forward-mode derivatives through the solver and the implicit
-(KKT) weight derivatives agree with finite differences (re-solving with perturbed inputs);
-training-only encoders have exactly zero influence on a plan."""
+"""Gradient sensitivity study: forward-mode derivatives through the solver's iterations (goal,
+pedestrians, network modules, cost weights) agree with finite differences (re-solving with
+perturbed inputs); training-only encoders have exactly zero influence on a plan. (The implicit
+derivatives at the KKT point are tested in test_mpc_implicit.py.)"""
 
 import dataclasses
 

@@ -17,6 +17,7 @@ from zonojax.mpc._problem import (
     shift_warm_start,
     zero_multipliers,
 )
+from zonojax.mpc._implicit import solve_implicit
 from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
 from zonojax.mpc._solver import (
     Geometry,
@@ -60,6 +61,7 @@ __all__ = [
     "shift_warm_start",
     "solve",
     "solve_batch",
+    "solve_implicit",
     "stack_problems",
     "zero_multipliers",
 ]

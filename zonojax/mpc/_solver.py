@@ -1329,6 +1329,9 @@ def _plan_jacobian_jit(problem, config, wrt, warm_start):
         base)
 
 
+_JACOBIAN_FIELDS = ("goal", "x0", "ped_history", "ppn_latent", "esn_latent")
+
+
 def plan_jacobian(problem: MPCProblem, config: MPCConfig = MPCConfig(), wrt: str = "goal",
                   warm_start: WarmStart | None = None):
     """Sensitivity of the whole plan ``u (N, 2)`` to one array field of the problem.
@@ -1338,10 +1341,13 @@ def plan_jacobian(problem: MPCProblem, config: MPCConfig = MPCConfig(), wrt: str
     active set the solver ends on. ``wrt`` is ``"goal"``, ``"x0"``, ``"ped_history"``,
     ``"ppn_latent"`` or ``"esn_latent"``; the result has shape ``(N, 2) + field.shape``
     (``[..., q, j]`` first: ``jac[0]`` is the first input's sensitivity). For the network
-    parameters use :func:`plan_jvp`.
+    parameters use :func:`plan_jvp`; for reverse mode (``jax.grad`` w.r.t. every weight),
+    or derivatives taken at the KKT point instead of through the iterations, use
+    :func:`solve_implicit`.
     """
-    if wrt not in ("goal", "x0", "ped_history", "ppn_latent", "esn_latent"):
-        raise ValueError(f"plan_jacobian: unknown field {wrt!r}")
+    if wrt not in _JACOBIAN_FIELDS:
+        raise ValueError(f"plan_jacobian: unknown field {wrt!r}; expected one of "
+                         f"{', '.join(_JACOBIAN_FIELDS)}")
     return _plan_jacobian_jit(problem, config, wrt, warm_start)
 
 

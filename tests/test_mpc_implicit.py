@@ -1,0 +1,127 @@
+"""Implicit differentiation of ESN-MPC plans at their KKT point (zonojax.mpc.solve_implicit):
+forward and reverse mode agree with central finite differences of re-solved problems; zero
+derivative where there is no KKT point; vmap; no recompilation when the crowd changes.
+(The unrolled derivative, plan_jacobian/plan_jvp, is checked in test_sensitivity.py and
+test_mpc_solver.py.)"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import mpc
+from zonojax import sensitivity as sens
+from zonojax.models import load_pretrained
+
+CFG = mpc.MPCConfig()
+H = 1e-2  # finite-difference step (m, m/s, rad)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return sens.example_problem(load_pretrained("ppn", "univ"), load_pretrained("esn", "univ"))
+
+
+def _central_difference(solve_at, x, h=H):
+    """``d u / d x`` by central differences: ``(N, 2) + x.shape``."""
+    x = np.asarray(x)
+    cols = []
+    for j in range(x.size):
+        e = np.zeros(x.size)
+        e[j] = h
+        e = e.reshape(x.shape)
+        cols.append((np.asarray(solve_at(x + e)) - np.asarray(solve_at(x - e))) / (2 * h))
+    return np.stack(cols, -1).reshape(cols[0].shape + x.shape)
+
+
+def _well_determined(jac):
+    """The entries finite differences resolve: every input of the first two steps and
+    ``u_f`` of all steps. The heading inputs of steps 2-3 move by ~1e-5 rad per metre of
+    goal (the cost barely constrains them) and re-solved differences there are noise."""
+    return np.concatenate([jac[:2].reshape(-1), jac[2:, 0].reshape(-1)])
+
+
+def _crowd_on_the_robot(problem):
+    p0 = np.asarray(problem.x0[:2])
+    hist = np.asarray(problem.ped_history).copy()
+    hist[:3] = (p0 + np.array([[0.1, 0.0], [-0.1, 0.1], [0.0, -0.15]]))[:, None, :]
+    return problem.replace(ped_history=jnp.asarray(hist, problem.ped_history.dtype))
+
+
+def test_plan_jacobian_names_the_fields_it_knows(problem):
+    with pytest.raises(ValueError, match="expected one of goal, x0"):
+        mpc.plan_jacobian(problem, CFG, "robot")
+
+
+@pytest.mark.slow
+def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
+    """d u / d goal and d u / d x0 of a solved plan and of an INFEASIBLE one, in one vmapped
+    jacfwd: central differences of re-solved plans for the first, exact zeros for the
+    second."""
+    blocked = _crowd_on_the_robot(problem)
+    assert int(mpc.solve(problem, CFG).status) == mpc.SOLVED
+    assert int(mpc.solve(blocked, CFG).status) == mpc.INFEASIBLE
+
+    def plan_and_jacobians(p):
+        def u_of(goal, x0):
+            u = mpc.solve_implicit(p.replace(goal=goal, x0=x0), CFG).u
+            return u, u
+        jac, u = jax.jacfwd(u_of, argnums=(0, 1), has_aux=True)(p.goal, p.x0)
+        return u, jac
+
+    fn = jax.jit(jax.vmap(plan_and_jacobians, in_axes=(mpc.problem_batch_axes(),)))
+    u, (j_goal, j_x0) = fn(mpc.stack_problems([problem, blocked]))
+    u, j_goal, j_x0 = np.asarray(u), np.asarray(j_goal), np.asarray(j_x0)
+    assert j_goal.shape == (2, CFG.horizon, 2, 2) and j_x0.shape == (2, CFG.horizon, 2, 4)
+    assert np.all(np.isfinite(j_goal)) and np.all(np.isfinite(j_x0))
+    # the values are those of mpc.solve (up to float32 rounding: vmap compiles another program)
+    np.testing.assert_allclose(u[0], np.asarray(mpc.solve(problem, CFG).u), atol=1e-4)
+    np.testing.assert_allclose(u[1], np.asarray(mpc.solve(blocked, CFG).u), atol=1e-4)
+    # no solution map at an INFEASIBLE plan
+    np.testing.assert_array_equal(j_goal[1], 0.0)
+    np.testing.assert_array_equal(j_x0[1], 0.0)
+
+    for field, jac in (("goal", j_goal[0]), ("x0", j_x0[0])):
+        base = getattr(problem, field)
+        fd = _central_difference(
+            lambda v: mpc.solve(problem.replace(**{field: jnp.asarray(v, base.dtype)}), CFG).u,
+            base)
+        np.testing.assert_allclose(_well_determined(jac), _well_determined(fd),
+                                   rtol=0.05, atol=4e-3, err_msg=field)
+    assert np.abs(j_goal[0, :2]).max() > 0.05  # the goal does move the first two steps
+    assert np.abs(j_x0[0, 0]).max() > 0.1  # and so does the robot's state
+
+    # a smaller crowd is a different mask, not a different program
+    fewer = problem.replace(ped_mask=problem.ped_mask.at[2].set(False))
+    u2, _ = fn(mpc.stack_problems([fewer, blocked]))
+    assert np.all(np.isfinite(np.asarray(u2)))
+    assert fn._cache_size() == 1
+
+
+@pytest.mark.slow
+def test_reverse_mode_gradient_wrt_network_weights_matches_finite_differences(problem):
+    """``jax.grad`` w.r.t. every ESN weight (what the unrolled while_loop cannot do): its
+    inner product with a random direction equals the central difference of re-solved plans
+    along that direction."""
+    weights = np.array([[1.0, 3.0], [0.0, 1.0]])  # a scalar of the first two steps
+
+    def objective(esn_params, solver):
+        u = solver(problem.replace(esn_params=esn_params), CFG).u
+        return jnp.sum(u[:2] * weights)
+
+    grad = jax.jit(jax.grad(lambda ep: objective(ep, mpc.solve_implicit)))(problem.esn_params)
+    leaves, treedef = jax.tree_util.tree_flatten(problem.esn_params)
+    keys = jax.random.split(jax.random.PRNGKey(0), len(leaves))
+    direction = jax.tree_util.tree_unflatten(
+        treedef, [0.01 * jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves)])
+    along = sum(float(jnp.vdot(g, d)) for g, d in
+                zip(jax.tree_util.tree_leaves(grad), jax.tree_util.tree_leaves(direction)))
+    assert all(np.all(np.isfinite(np.asarray(g))) for g in jax.tree_util.tree_leaves(grad))
+
+    def shifted(eps):
+        return jax.tree_util.tree_map(lambda a, d: a + eps * d, problem.esn_params, direction)
+
+    eps = 0.5  # a 0.005-scale change of every weight
+    fd = (float(objective(shifted(eps), mpc.solve)) - float(objective(shifted(-eps), mpc.solve))) / (2 * eps)
+    assert abs(fd) > 1e-3  # the direction does move the plan
+    np.testing.assert_allclose(along, fd, rtol=0.02, atol=2e-4)

@@ -13,6 +13,9 @@ from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
 
+# on test_sensitivity.py's xdist worker: the same example problem and solver programs
+pytestmark = pytest.mark.xdist_group("sensitivity")
+
 CFG = mpc.MPCConfig()
 H = 1e-2  # finite-difference step (m, m/s, rad)
 
@@ -35,7 +38,8 @@ def _central_difference(solve_at, x, h=H):
 
 
 def _well_determined(jac):
-    """The entries finite differences resolve: every input of the first two steps and
+    """The entries of a plan ``(N, 2)`` or of its Jacobian ``(N, 2, ...)`` that re-solving
+    resolves: every input of the first two steps and
     ``u_f`` of all steps. The heading inputs of steps 2-3 move by ~1e-5 rad per metre of
     goal (the cost barely constrains them) and re-solved differences there are noise."""
     return np.concatenate([jac[:2].reshape(-1), jac[2:, 0].reshape(-1)])
@@ -64,19 +68,25 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
 
     def plan_and_jacobians(p):
         def u_of(goal, x0):
-            u = mpc.solve_implicit(p.replace(goal=goal, x0=x0), CFG).u
-            return u, u
-        jac, u = jax.jacfwd(u_of, argnums=(0, 1), has_aux=True)(p.goal, p.x0)
-        return u, jac
+            sol = mpc.solve_implicit(p.replace(goal=goal, x0=x0), CFG)
+            return sol.u, (sol.u, sol.stats.cost)
+        jac, (u, cost) = jax.jacfwd(u_of, argnums=(0, 1), has_aux=True)(p.goal, p.x0)
+        return u, cost, jac
 
     fn = jax.jit(jax.vmap(plan_and_jacobians, in_axes=(mpc.problem_batch_axes(),)))
-    u, (j_goal, j_x0) = fn(mpc.stack_problems([problem, blocked]))
+    u, cost, (j_goal, j_x0) = fn(mpc.stack_problems([problem, blocked]))
     u, j_goal, j_x0 = np.asarray(u), np.asarray(j_goal), np.asarray(j_x0)
     assert j_goal.shape == (2, CFG.horizon, 2, 2) and j_x0.shape == (2, CFG.horizon, 2, 4)
     assert np.all(np.isfinite(j_goal)) and np.all(np.isfinite(j_x0))
-    # the values are those of mpc.solve (up to float32 rounding: vmap compiles another program)
-    np.testing.assert_allclose(u[0], np.asarray(mpc.solve(problem, CFG).u), atol=1e-4)
-    np.testing.assert_allclose(u[1], np.asarray(mpc.solve(blocked, CFG).u), atol=1e-4)
+    # the values are those of mpc.solve up to float32 rounding (vmap compiles another
+    # program), which the nearly flat late headings amplify to ~1e-3 rad: those are held
+    # to the same cost instead
+    for i, p in enumerate((problem, blocked)):
+        ref = mpc.solve(p, CFG)
+        np.testing.assert_allclose(_well_determined(u[i]), _well_determined(np.asarray(ref.u)),
+                                   atol=1e-4)
+        np.testing.assert_allclose(u[i], np.asarray(ref.u), atol=5e-3)
+        np.testing.assert_allclose(float(cost[i]), float(ref.stats.cost), rtol=1e-4, atol=1e-6)
     # no solution map at an INFEASIBLE plan
     np.testing.assert_array_equal(j_goal[1], 0.0)
     np.testing.assert_array_equal(j_x0[1], 0.0)
@@ -93,7 +103,7 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
 
     # a smaller crowd is a different mask, not a different program
     fewer = problem.replace(ped_mask=problem.ped_mask.at[2].set(False))
-    u2, _ = fn(mpc.stack_problems([fewer, blocked]))
+    u2, _, _ = fn(mpc.stack_problems([fewer, blocked]))
     assert np.all(np.isfinite(np.asarray(u2)))
     assert fn._cache_size() == 1
 

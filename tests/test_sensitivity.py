@@ -14,7 +14,8 @@ from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
 
-# one xdist worker with notebooks 03 and 05 (tests/test_notebooks.py: GROUPS)
+# one xdist worker with notebooks 03 and 05 (tests/test_notebooks.py: GROUPS) and
+# test_mpc_implicit.py
 pytestmark = pytest.mark.xdist_group("sensitivity")
 
 # The paper's defaults, as in notebook 05 (which calls the same functions on the same problem:

@@ -1,7 +1,8 @@
-"""Plan derivatives: implicit (KKT point, ``mpc.solve_implicit``) vs unrolled (through the
-solver's iterations, ``mpc.plan_jacobian`` / ``mpc.plan_jvp``) on the same problem, side by
-side in one run; first call (trace + compile + run) apart from the warm median, the two
-routes' warm calls interleaved.
+"""Plan derivatives: implicit (at the KKT point: ``mpc.solve_implicit``, and
+``mpc.plan_jacobian`` / ``mpc.plan_jvp`` with ``implicit=True``) vs unrolled (through the
+solver's iterations, the same functions' default) on the same problem, side by side in one
+run; first call (trace + compile + run) apart from the warm median, the two routes' warm
+calls interleaved.
 
 Rows: the plain solve (baseline); d u / d goal (2 columns); d u / d pedestrian histories
 (P x 8 x 2 columns); one directional derivative along the ESN weights; and the gradient of
@@ -62,30 +63,18 @@ def _well_determined(values):
 
 
 def _cases(problem, cfg):
-    """``{row: (unrolled fn, implicit fn, args)}``; every fn is jitted."""
-    def implicit_jacobian(field):
-        def f(p):
-            return jax.jacfwd(lambda v: mpc.solve_implicit(p.replace(**{field: v}), cfg).u)(
-                getattr(p, field))
-        return jax.jit(f)
-
+    """``{row: (unrolled fn, implicit fn, args)}``; every fn runs one jitted program."""
     leaves, treedef = jax.tree_util.tree_flatten(problem.esn_params)
     keys = jax.random.split(jax.random.PRNGKey(0), len(leaves))
     direction = jax.tree_util.tree_unflatten(
         treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves)])
-    zero = jax.tree_util.tree_map(jnp.zeros_like, problem)
-    zero = zero.replace(ped_mask=problem.ped_mask)
-    tangent = zero.replace(esn_params=direction)
+    tangent = jax.tree_util.tree_map(jnp.zeros_like, problem).replace(esn_params=direction)
 
-    def unrolled_jvp(p, t):
-        return mpc.plan_jvp(p, t, cfg)[1]
+    def jacobian(field, implicit):
+        return lambda p: mpc.plan_jacobian(p, cfg, field, implicit=implicit)
 
-    @jax.jit
-    def implicit_jvp(p, t):
-        mask = p.ped_mask
-        t = t.replace(ped_mask=np.zeros(mask.shape, jax.dtypes.float0))
-        return jax.jvp(lambda q: mpc.solve_implicit(q.replace(ped_mask=mask), cfg).u,
-                       (p,), (t,))[1]
+    def jvp(implicit):
+        return lambda p, t: mpc.plan_jvp(p, t, cfg, implicit=implicit)[1]
 
     @jax.jit
     def implicit_grad(p):
@@ -95,11 +84,10 @@ def _cases(problem, cfg):
     return {
         "solve (no derivative)": (jax.jit(lambda p: mpc.solve(p, cfg).u),
                                   jax.jit(lambda p: mpc.solve_implicit(p, cfg).u), (problem,)),
-        "d u / d goal (2 cols)": (lambda p: mpc.plan_jacobian(p, cfg, "goal"),
-                                  implicit_jacobian("goal"), (problem,)),
-        "d u / d ped_history": (lambda p: mpc.plan_jacobian(p, cfg, "ped_history"),
-                                implicit_jacobian("ped_history"), (problem,)),
-        "jvp along ESN weights": (jax.jit(unrolled_jvp), implicit_jvp, (problem, tangent)),
+        "d u / d goal (2 cols)": (jacobian("goal", False), jacobian("goal", True), (problem,)),
+        "d u / d ped_history": (jacobian("ped_history", False), jacobian("ped_history", True),
+                                (problem,)),
+        "jvp along ESN weights": (jvp(False), jvp(True), (problem, tangent)),
         "grad w.r.t. ESN weights": (None, implicit_grad, (problem,)),
     }
 

@@ -1,8 +1,8 @@
-"""Implicit differentiation of ESN-MPC plans at their KKT point (zonojax.mpc.solve_implicit):
-forward and reverse mode agree with central finite differences of re-solved problems; zero
-derivative where there is no KKT point; vmap; no recompilation when the crowd changes.
-(The unrolled derivative, plan_jacobian/plan_jvp, is checked in test_sensitivity.py and
-test_mpc_solver.py.)"""
+"""Implicit differentiation of ESN-MPC plans at their KKT point (zonojax.mpc.solve_implicit,
+and plan_jacobian / plan_jvp with implicit=True): forward and reverse mode agree with central
+finite differences of re-solved problems; zero derivative where there is no KKT point; vmap;
+no recompilation when the crowd changes. (The unrolled derivative, plan_jacobian / plan_jvp
+by default, is checked in test_sensitivity.py and test_mpc_solver.py.)"""
 
 import jax
 import jax.numpy as jnp
@@ -52,9 +52,17 @@ def _crowd_on_the_robot(problem):
     return problem.replace(ped_history=jnp.asarray(hist, problem.ped_history.dtype))
 
 
-def test_plan_jacobian_names_the_fields_it_knows(problem):
+def _zero_tangent(problem):
+    return jax.tree_util.tree_map(jnp.zeros_like, problem)
+
+
+def test_plan_jacobian_and_jvp_check_their_arguments(problem):
     with pytest.raises(ValueError, match="expected one of goal, x0"):
         mpc.plan_jacobian(problem, CFG, "robot")
+    with pytest.raises(TypeError, match="plan_jacobian: implicit must be a bool"):
+        mpc.plan_jacobian(problem, CFG, "goal", implicit="yes")
+    with pytest.raises(TypeError, match="plan_jvp: implicit must be a bool"):
+        mpc.plan_jvp(problem, _zero_tangent(problem), CFG, implicit=1)
 
 
 @pytest.mark.slow
@@ -99,6 +107,9 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
         np.testing.assert_allclose(_well_determined(jac), _well_determined(fd),
                                    rtol=0.05, atol=4e-3, err_msg=field)
     assert np.abs(j_goal[0, :2]).max() > 0.05  # the goal does move the first two steps
+    # plan_jacobian's implicit route is this derivative, one problem at a time
+    np.testing.assert_allclose(mpc.plan_jacobian(problem, CFG, "goal", implicit=True),
+                               j_goal[0], atol=1e-4)
     assert np.abs(j_x0[0, 0]).max() > 0.1  # and so does the robot's state
 
     # a smaller crowd is a different mask, not a different program
@@ -135,3 +146,7 @@ def test_reverse_mode_gradient_wrt_network_weights_matches_finite_differences(pr
     fd = (float(objective(shifted(eps), mpc.solve)) - float(objective(shifted(-eps), mpc.solve))) / (2 * eps)
     assert abs(fd) > 1e-3  # the direction does move the plan
     np.testing.assert_allclose(along, fd, rtol=0.02, atol=2e-4)
+    # forward mode of the same rule (plan_jvp's implicit route) gives the same number
+    _, du = mpc.plan_jvp(problem, _zero_tangent(problem).replace(esn_params=direction), CFG,
+                         implicit=True)
+    np.testing.assert_allclose(float(jnp.sum(du[:2] * weights)), along, rtol=1e-3, atol=1e-6)

@@ -17,6 +17,7 @@ from zonojax.mpc._problem import (
     shift_warm_start,
     zero_multipliers,
 )
+from zonojax.mpc._derivatives import plan_jacobian, plan_jvp
 from zonojax.mpc._implicit import solve_implicit
 from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
 from zonojax.mpc._solver import (
@@ -25,8 +26,6 @@ from zonojax.mpc._solver import (
     first_displacement,
     plan_cost,
     plan_geometry,
-    plan_jacobian,
-    plan_jvp,
     plan_margins,
     rollout,
     solve,

@@ -97,19 +97,18 @@ def _kkt_point_jvp(config, primals, tangents):
     n2 = w.shape[0]
     lip = config.lip
 
-    def grad_lagrangian(w_, p):
-        return jax.grad(lambda v: (lambda f, g: f + lam @ g)(*_lagrangian_parts(p, config, v)))(w_)
+    def stationarity_and_constraints(w_, p):
+        """``(grad_w L (2N,), g (m,))`` from one evaluation of the cost and constraints."""
+        def lagrangian(v):
+            f, g = _lagrangian_parts(p, config, v)
+            return f + lam @ g, g
+        return jax.grad(lagrangian, has_aux=True)(w_)
 
-    def constraints(w_, p):
-        return _lagrangian_parts(p, config, w_)[1]
-
-    hess = jax.jacfwd(grad_lagrangian)(w, problem)
-    g, jac = constraints(w, problem), jax.jacfwd(constraints)(w, problem)
-
-    def in_problem(p):
-        return grad_lagrangian(w, p), constraints(w, p)
-
-    _, (d_grad, d_g) = jax.jvp(in_problem, (problem,), (dproblem,))
+    # one forward pass each: the Hessian with the constraint Jacobian, then the primal
+    # values with their derivative along the problem's tangent
+    hess, jac = jax.jacfwd(stationarity_and_constraints)(w, problem)
+    (_, g), (d_grad, d_g) = jax.jvp(lambda p: stationarity_and_constraints(w, p),
+                                    (problem,), (dproblem,))
 
     m = g.shape[0]
     active = ((lam > 0.0) | (g > -_G_ACTIVE)) & (g > -0.5)  # masked rows sit at -1

@@ -197,7 +197,8 @@ def replay_crowd_model():
 def run_replay(trials: ReplayTrials, planner, env: EnvConfig | None = None, *, chunk: int = 25,
                progress: bool = True, label: str = ""):
     """Run one scene's replay trials; returns ``(Result, per-trial dict of arrays)`` with
-    ``ade``, ``fde``, ``success``, ``min_distance``, ``collision``, ``horizon``, ``ped_id``."""
+    ``ade``, ``fde``, ``success``, ``min_distance``, ``collision``, ``robot_caused_collision``,
+    ``horizon``, ``ped_id``."""
     from zonojax.sim._evaluate import run_trials
 
     env = EnvConfig() if env is None else env
@@ -210,6 +211,7 @@ def run_replay(trials: ReplayTrials, planner, env: EnvConfig | None = None, *, c
     m = r.metrics
     per = {"ade": ade, "fde": fde, "success": np.asarray(m.success),
            "min_distance": np.asarray(m.min_distance), "collision": np.asarray(m.collision),
+           "robot_caused_collision": np.asarray(m.robot_caused_collision),
            "steps_to_goal": np.asarray(m.steps_to_goal), "horizon": trials.horizons,
            "ped_id": trials.ped_ids}
     return r, per
@@ -224,5 +226,6 @@ def summarize_replay(per: dict) -> dict:
         "fde_mean": float(np.mean(per["fde"])), "fde_median": float(np.median(per["fde"])),
         "success_rate": float(np.mean(per["success"])),
         "collision_rate": float(np.mean(per["collision"])),
+        "robot_caused_collision_rate": float(np.mean(per["robot_caused_collision"])),
         "min_distance_median": float(np.median(md)) if md.size else None,
     }

@@ -15,6 +15,22 @@ stops there and nothing after it is counted):
   pedestrians that exist (observed or not); ``inf`` without pedestrians.
 * ``collision_steps``: states ``0..k`` with some pedestrian closer than ``safety_distance``;
   ``collision`` = at least one.
+* first contact: the first state ``t`` in ``0..k`` at which some valid pedestrian is closer
+  than ``safety_distance`` ``d``; ``first_contact_step`` = ``t`` (``-1`` without a
+  collision), ``first_contact_ped`` = the slot index ``j`` of the closest pedestrian at ``t``
+  (the lowest index on a tie; ``-1`` without a collision).
+* ``robot_caused_collision``: the first contact is at ``t >= 1`` and for SOME pedestrian
+  ``j`` closer than ``d`` at ``t`` that was also valid at ``t - 1``, with ``e`` the unit
+  vector from the robot's position at ``t - 1`` to ``j``'s at ``t - 1``,
+  ``robot_closing = (p_robot(t) - p_robot(t-1)) . e`` and
+  ``ped_closing = (p_j(t) - p_j(t-1)) . (-e)`` (how far each moved towards the other over
+  the step), ``robot_closing > 0`` and ``robot_closing > ped_closing``. A contact at
+  ``t = 0`` (no step yet), or with a pedestrian that was not valid at ``t - 1`` (it
+  appeared), is not robot-caused for that pedestrian. (A pedestrian valid at ``t - 1`` was
+  at least ``d`` away then, so ``e`` is defined; the norm is guarded all the same, ``e = 0``
+  at zero distance, so no placeholder position or gradient gives a NaN.)
+  ``robot_closing`` / ``ped_closing``: those two of ``j = first_contact_ped`` (NaN without
+  a collision, at ``t = 0``, or where ``j`` was not valid at ``t - 1``).
 * ``path_length``: sum of the robot's step lengths over steps ``1..k``.
 * ``status_counts``: ``(N_STATUS,)`` how often each planner status code ``0..N_STATUS-1``
   occurred over the steps it planned (``1..k``); ``status_invalid``: how many of those
@@ -79,6 +95,12 @@ class TrialMetrics(NamedTuple):
     mean_iterations: jax.Array
     max_violation: jax.Array
     status_invalid: jax.Array
+    # collision attribution (appended, so positional users keep working)
+    first_contact_step: jax.Array
+    first_contact_ped: jax.Array
+    robot_caused_collision: jax.Array
+    robot_closing: jax.Array
+    ped_closing: jax.Array
 
 
 def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
@@ -107,8 +129,33 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
     dist = jnp.linalg.norm(traj.ped_positions - pos[:, None, :], axis=-1)  # (T+1, P)
     dist = jnp.where(traj.ped_valid & in_trial[:, None], dist, jnp.inf)
     min_distance = jnp.min(dist, initial=jnp.inf)
-    coll = jnp.any(dist < safety_distance, axis=-1)
+    close = dist < safety_distance  # (T+1, P), valid and in the trial
+    coll = jnp.any(close, axis=-1)
     collision_steps = jnp.sum(coll)
+    # first contact and who caused it (see the module docstring)
+    collided = collision_steps > 0
+    t_c = jnp.argmax(coll)  # first contact state (0 without one; masked below)
+    t_p = jnp.maximum(t_c - 1, 0)  # the state before it (t_c = 0 is masked below)
+    n_p = dist.shape[-1]  # static; without pedestrian slots there is no contact
+    j_c = jnp.argmin(dist[t_c]) if n_p else jnp.zeros((), jnp.int32)  # closest at t_c
+    stepped_in = collided & (t_c >= 1)
+    ped = traj.ped_positions
+    to_ped = ped[t_p] - pos[t_p]  # (P, 2) robot -> pedestrian at t - 1
+    sq = jnp.sum(to_ped * to_ped, axis=-1)
+    nonzero = sq > 0  # False also for NaN placeholders; e = 0 there
+    norm = jnp.sqrt(jnp.where(nonzero, sq, 1.0))  # safe norm (no NaN value or gradient)
+    e = jnp.where(nonzero[:, None], to_ped / norm[:, None], 0.0)
+    robot_closing_j = jnp.sum((pos[t_c] - pos[t_p])[None, :] * e, axis=-1)  # (P,)
+    ped_closing_j = jnp.sum((ped[t_c] - ped[t_p]) * -e, axis=-1)  # (P,)
+    judged = stepped_in & close[t_c] & traj.ped_valid[t_p]  # (P,)
+    caused = judged & (robot_closing_j > 0) & (robot_closing_j > ped_closing_j)
+    nan = jnp.asarray(jnp.nan, robot_closing_j.dtype)
+    if n_p:  # the breakdown of j_c, where it was valid at t - 1
+        has_pair = stepped_in & traj.ped_valid[t_p, j_c]
+        robot_closing = jnp.where(has_pair, robot_closing_j[j_c], nan)
+        ped_closing = jnp.where(has_pair, ped_closing_j[j_c], nan)
+    else:
+        robot_closing = ped_closing = nan
     n_stepped = jnp.maximum(jnp.sum(stepped), 1)
     mean_velocity = jnp.sum(jnp.where(stepped, traj.robot[:, 2], 0.0)) / n_stepped
     seg = jnp.linalg.norm(pos[1:] - pos[:-1], axis=-1)
@@ -134,6 +181,11 @@ def trial_metrics(traj: Trajectory, goal_tolerance: float = 1.0,
         mean_iterations=mean_iterations,
         max_violation=max_violation,
         status_invalid=status_invalid.astype(jnp.int32),
+        first_contact_step=jnp.where(collided, t_c, -1).astype(jnp.int32),
+        first_contact_ped=jnp.where(collided, j_c, -1).astype(jnp.int32),
+        robot_caused_collision=jnp.any(caused),
+        robot_closing=robot_closing,
+        ped_closing=ped_closing,
     )
 
 
@@ -166,6 +218,8 @@ def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
     and quartiles skip non-finite values (``steps_to_goal`` is taken over the successful
     trials only; ``min_distance`` over trials with pedestrians). ``status_counts`` sums the
     trials' histograms, ``status_invalid`` their out-of-range codes.
+    ``robot_caused_collision_rate`` is the fraction of all trials (not of the colliding ones)
+    whose first contact was robot-caused.
     """
     if not isinstance(metrics, TrialMetrics):
         raise TypeError(f"summarize: metrics must be TrialMetrics, got "
@@ -198,6 +252,8 @@ def summarize(metrics: TrialMetrics, solve_time_s=None) -> dict:
         "success_rate": float(np.mean(m["success"])) if n else None,
         "collision_rate": float(np.mean(m["collision"])) if n else None,
         "collision_steps_total": int(np.sum(m["collision_steps"])),
+        "robot_caused_collision_rate": (float(np.mean(m["robot_caused_collision"]))
+                                        if n else None),
         "steps_to_goal": _quartiles(steps),
         "mean_velocity": _quartiles(m["mean_velocity"]),
         "min_distance": _quartiles(m["min_distance"]),

@@ -65,6 +65,17 @@ def test_good_scenario_options_and_shipped_example():
     assert opts["max_pedestrians"] == 1 and opts["max_iter"] == 7
     assert isinstance(opts["max_iter"], int) and opts["ped_penalty"] is None
     d = _good()
+    d["options"].update(safety_distance=0.5, prediction_inflation=0.1, clearance_growth=0.05)
+    opts = parse_scenario(d)["options"]
+    assert (opts["safety_distance"], opts["prediction_inflation"],
+            opts["clearance_growth"]) == (0.5, 0.1, 0.05)
+    for bad in ({"safety_distance": -1.0}, {"clearance_growth": "x"},
+                {"prediction_inflation": -0.1}):
+        d = _good()
+        d["options"].update(bad)
+        with pytest.raises(ValueError, match=f"options.{next(iter(bad))}"):
+            parse_scenario(d)
+    d = _good()
     d["pedestrians"] = []
     d["options"] = None  # no options at all
     assert parse_scenario(d)["options"] == {}

@@ -64,7 +64,9 @@ def test_agrees_with_ipopt_on_fixed_scenarios():
         two = mpc.solve(prob, CFG_TWO_STARTS)
         v_ref, v_ours = _violation(prob, r["u"]), _violation(prob, ours.u)
         assert abs(v_ours - float(ours.stats.max_violation)) < 1e-5
-        if r["success"] and v_ref <= 1e-4 and int(ours.status) == mpc.SOLVED:
+        # stalled: the constraints hold, the iterations stopped short of the stationarity
+        # test; the brute-force and warm-start checks below hold for those plans too
+        if r["success"] and v_ref <= 1e-4 and int(ours.status) in (mpc.SOLVED, mpc.STALLED):
             both += 1
             cost = float(ours.stats.cost)
             assert v_ours <= 1e-4 and _violation(prob, two.u) <= 1e-4
@@ -121,7 +123,7 @@ def test_narrow_feasible_interval_solved_like_ipopt():
     assert np.all(np.diff(np.nonzero(brute <= 0.0)[0]) == 1)  # one interval
 
     sol = mpc.solve(prob, CFG)
-    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible", "stalled")
     assert _violation(prob, sol.u) <= 1e-4
     step_f = feet[1] - feet[0]
     assert inside.min() - step_f <= float(sol.u[0, 0]) <= inside.max() + step_f
@@ -176,7 +178,7 @@ def test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval():
     assert float(first.stats.cost) > 1.05 * r["cost"]  # what the second pass is for
 
     sol = mpc.solve(prob, CFG_POLISH)
-    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+    assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible", "stalled")
     assert _violation(prob, sol.u) <= 1e-4
     assert abs(_violation(prob, sol.u) - float(sol.stats.max_violation)) < 1e-5
     assert float(sol.stats.cost) <= 1.01 * r["cost"], (float(sol.stats.cost), r["cost"])

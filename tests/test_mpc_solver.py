@@ -113,12 +113,13 @@ def test_solutions_feasible_and_lip_consistent(problems):
         statuses.append(status)
         # the reported violation is the exact one
         assert abs(viol - float(sol.stats.max_violation)) < 1e-4 or viol <= 1e-5
-        if status in (mpc.SOLVED, mpc.FEASIBLE):
+        if status in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED):
             assert viol <= 1e-4
             assert bool(sol.stats.feasible)
         else:
             assert status == mpc.INFEASIBLE and viol > CFG.tol_feas
-    assert statuses.count(mpc.SOLVED) + statuses.count(mpc.FEASIBLE) >= 3, statuses
+    feasible = (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
+    assert sum(statuses.count(s) for s in feasible) >= 3, statuses
 
 
 def test_kkt_residual_small_on_easy_problem(nets):
@@ -173,7 +174,8 @@ def test_vmap_no_nan_on_edge_cases(nets):
     assert np.all(np.isfinite(np.asarray(sols.u)))
     assert np.all(np.isfinite(np.asarray(sols.stats.cost[:-1])))
     st = np.asarray(sols.status)
-    assert set(st.tolist()) <= {0, 1, 2, 3}
+    # the paper's rows (no safety_distance): never a recovery plan
+    assert set(st.tolist()) <= {mpc.SOLVED, mpc.FEASIBLE, mpc.INFEASIBLE, mpc.BRAKE, mpc.STALLED}
     assert st[-1] == mpc.BRAKE
     # batched and single solves agree
     one = mpc.solve(probs[3], CFG)
@@ -187,7 +189,7 @@ def test_warm_start_shift(problems):
     np.testing.assert_allclose(ws.u[:-1], sol.u[1:])
     np.testing.assert_allclose(ws.multipliers.collision[:, :-1], sol.multipliers.collision[:, 1:])
     again = mpc.solve(prob, CFG, mpc.WarmStart(sol.u, sol.multipliers))
-    assert int(again.status) in (mpc.SOLVED, mpc.FEASIBLE)
+    assert int(again.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
     assert float(again.stats.cost) <= float(sol.stats.cost) + 1e-3
     assert int(again.stats.iterations) <= int(sol.stats.iterations)
 
@@ -285,7 +287,8 @@ def test_far_goal_not_accepted_at_the_cold_start():
     cold = S._cold_start(S._context(prob, CFG), CFG)
     cold_cost = float(mpc.plan_cost(prob, CFG, cold))
     cost = float(sol.stats.cost)
-    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE) and int(sol.stats.iterations) > 1
+    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
+    assert int(sol.stats.iterations) > 1
     assert cost < 0.95 * cold_cost
     # within 0.1 %: the stop is at tol_opt on a gradient of ~1000 (float32), not exact
     assert cheapest_feasible_nearby(prob, CFG, sol.u) >= cost * (1 - 1e-3)
@@ -391,7 +394,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     guess = jnp.zeros((cfg.horizon, 2), prob.x0.dtype).at[0, 0].set(float(np.median(inside)))
     warm = mpc.WarmStart(guess, mpc.zero_multipliers(prob, cfg))
     sol = mpc.solve(prob, cfg, warm)
-    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE), int(sol.status)
+    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED), int(sol.status)
     assert _check_plan(prob, sol) <= 1e-4
 
     two = dataclasses.replace(cfg, cold_starts=2)
@@ -401,7 +404,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     v_firsts = np.asarray(jax.vmap(worst)(jnp.asarray(firsts, prob.x0.dtype)))
     assert v_firsts[0] <= 0.0 < v_firsts[1], v_firsts  # start 0 inside, start 1 not
     sol2 = mpc.solve(prob, two)
-    assert int(sol2.status) in (mpc.SOLVED, mpc.FEASIBLE), int(sol2.status)
+    assert int(sol2.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED), int(sol2.status)
     assert _check_plan(prob, sol2) <= 1e-4
     sols = mpc.solve_batch(mpc.stack_problems([prob, prob]), two, lanes=1)
     np.testing.assert_array_less(np.asarray(sols.stats.max_violation), 1e-4)
@@ -438,7 +441,7 @@ def test_polish_never_worse_than_the_first_pass(nets):
             assert int(sol.stats.iterations) == int(first.stats.iterations)
             continue
         polished += 1
-        assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible")
+        assert mpc.STATUS_NAMES[int(sol.status)] in ("solved", "feasible", "stalled")
         assert _check_plan(prob, sol) <= 1e-4
         assert float(sol.stats.cost) <= float(first.stats.cost) * (1 + 1e-6)
         assert int(sol.stats.iterations) > int(first.stats.iterations)

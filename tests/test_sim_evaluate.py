@@ -284,12 +284,15 @@ def test_navigate_cli_json_and_figures(tmp_path):
     assert [(e["pedestrians"], e["crowd"]) for e in res] == [(0, "constant_velocity"),
                                                             (3, "constant_velocity")]
     for e in res:
-        for k in ("trials", "success_rate", "collision_rate", "min_distance_median",
-                  "steps_to_goal_median", "solve_hz_median"):
+        for k in ("trials", "success_rate", "collision_rate", "robot_caused_collision_rate",
+                  "min_distance_median", "steps_to_goal_median", "solve_hz_median"):
             assert k in e
         assert e["solve_hz_median"] > 0
     assert (out / "results.png").stat().st_size > 0 and (out / "frames.png").stat().st_size > 0
-    assert json.loads(js.read_text())["config"]["ped_penalty"] == 100.0  # the authors' default
+    config = json.loads(js.read_text())["config"]
+    # the default: hard rows that keep d; --paper-constraints: the authors' softened rows
+    assert config["ped_penalty"] is None and config["plan_distance"] == 0.5
+    assert not config["paper_constraints"]
 
 
 def test_navigate_cli_bad_input():
@@ -297,6 +300,8 @@ def test_navigate_cli_bad_input():
 
     assert main(["navigate", "--trials", "0"]) == 2
     assert main(["navigate", "--ped-penalty", "0"]) == 2
+    assert main(["navigate", "--ped-penalty", "10", "--hard-constraints"]) == 2
+    assert main(["navigate", "--safety-distance", "-1"]) == 2
 
 
 @pytest.mark.slow

@@ -3,10 +3,10 @@ figures, baselines, and real-crowd replay.
 
 With no arguments it runs the paper's set-up on the built-in environment (14 x 14 m, goal
 (10, 10), 5 / 15 / 30 pedestrians, Social-GAN crowd, ESN-MPC with the shipped UNIV weights
-and the pedestrian constraints softened by the authors' penalty of 100), 4 trials per crowd
-size so that it finishes in about a minute on a 2-core CPU, and prints the results table;
-``--trials 10`` is the paper's protocol, ``--hard-constraints`` the augmented-Lagrangian
-hard pedestrian constraints.
+and hard pedestrian constraints that keep the safety distance d between the planned
+positions and the predicted pedestrian zonotopes, Definition 1), 4 trials per crowd size,
+and prints the results table; ``--trials 10`` is the paper's protocol, ``--paper-constraints``
+the paper's set-against-set rows softened by the authors' penalty of 100.
 """
 
 from __future__ import annotations
@@ -45,11 +45,17 @@ def register(sub) -> None:
                    help="which shipped weights (trained without this scene)")
     p.add_argument("--capacity", type=positive_int, default=30,
                    help="pedestrians the planner takes (nearest sensed first; >= 1)")
-    p.add_argument("--ped-penalty", type=float, default=100.0,
-                   help="ESN-MPC: the pedestrian constraints are softened by this quadratic "
-                        "penalty, as the authors did (default 100)")
+    p.add_argument("--paper-constraints", action="store_true",
+                   help="ESN-MPC: the paper's pedestrian rows (the pedestrian outside the "
+                        "Minkowski sum of the ego and pedestrian zonotopes, no d), softened "
+                        "by --ped-penalty (default 100, the authors') unless "
+                        "--hard-constraints")
+    p.add_argument("--ped-penalty", type=float, default=None,
+                   help="ESN-MPC: soften the pedestrian rows by this quadratic penalty "
+                        "(default: hard; 100 with --paper-constraints)")
     p.add_argument("--hard-constraints", action="store_true",
-                   help="ESN-MPC: hard pedestrian constraints (augmented Lagrangian) instead")
+                   help="ESN-MPC: hard pedestrian rows (augmented Lagrangian; the default "
+                        "unless --paper-constraints)")
     p.add_argument("--safety-margin", type=float, default=0.0,
                    help="ESN-MPC: required margin (m) of a pedestrian centre outside the "
                         "Minkowski sum")
@@ -94,9 +100,20 @@ def _fmt(x, spec):
 def _row(e: dict) -> str:
     return (f"{e['crowd']:17s} {e['planner']:19s} {e['pedestrians']:4d} {e['trials']:6d} "
             f"{_fmt(100 * e['success_rate'], '7.0f')} {_fmt(100 * e['collision_rate'], '6.0f')} "
+            f"{_fmt(100 * e['robot_caused_collision_rate'], '6.0f')} "
             f"{_fmt(e['steps_to_goal_median'], '6.0f')} {_fmt(e['velocity_median'], '6.2f')} "
             f"{_fmt(e['min_distance_median'], '7.2f')} {_fmt(e['solve_hz_median'], '8.0f')} "
-            f"{_fmt(e['wall_s'], '7.1f')}")
+            f"{_fmt(e['wall_s'], '7.1f')}  {_statuses(e)}")
+
+
+def _statuses(e: dict) -> str:
+    """The planner's status counts over the planned steps, e.g. ``solved 812 recovery 9``
+    (ESN-MPC's names; the other planners report 0 = ok, 2 = constraint violated)."""
+    from zonojax.mpc import STATUS_NAMES
+
+    counts = e["summary"]["status_counts"]
+    names = STATUS_NAMES if e["planner"].startswith("esn_mpc") else {0: "ok", 2: "violated"}
+    return " ".join(f"{names.get(i, str(i))} {c}" for i, c in enumerate(counts) if c)
 
 
 CPU_LANES = 16  # work-queue lanes by default on a CPU (BENCHMARKS.md, closed loop)
@@ -112,8 +129,8 @@ def _lanes(args):
 
 
 HEADER = (f"{'crowd':17s} {'planner':19s} {'peds':>4s} {'trials':>6s} {'success%':>7s} "
-          f"{'coll%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} {'solve Hz':>8s} "
-          f"{'wall s':>7s}")
+          f"{'coll%':>6s} {'robot%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} "
+          f"{'solve Hz':>8s} {'wall s':>7s}  planner statuses (steps)")
 
 
 def run(args) -> int:
@@ -124,9 +141,16 @@ def run(args) -> int:
     if args.lanes is not None and args.lanes < 0:
         raise ValueError("--lanes must be >= 0 (0 = lockstep)")
     if args.hard_constraints:
-        args.ped_penalty = None
-    elif args.ped_penalty is not None and not args.ped_penalty > 0:
+        if args.ped_penalty is not None:
+            raise ValueError("--hard-constraints and --ped-penalty contradict each other")
+    elif args.ped_penalty is None and args.paper_constraints:
+        args.ped_penalty = 100.0  # the authors' softening
+    if args.ped_penalty is not None and not args.ped_penalty > 0:
         raise ValueError("--ped-penalty must be > 0 (or use --hard-constraints)")
+    if not args.safety_distance >= 0:
+        raise ValueError("--safety-distance must be >= 0")
+    # the distance the ESN-MPC planner keeps (None: the paper's rows)
+    args.plan_distance = None if args.paper_constraints else args.safety_distance
     if args.replay is not None:
         return run_replay(args)
     import jax
@@ -151,7 +175,7 @@ def run(args) -> int:
         crowd = make_crowd(crowd_name, args.holdout)
         for pl_name in planners:
             planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
-                                   args.safety_margin, lanes)
+                                   args.safety_margin, lanes, args.plan_distance)
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -169,12 +193,15 @@ def run(args) -> int:
                     "pedestrians": n, "crowd": crowd_name, "planner": pl_name,
                     "trials": args.trials, "success_rate": s["success_rate"],
                     "collision_rate": s["collision_rate"],
+                    "robot_caused_collision_rate": s["robot_caused_collision_rate"],
                     "min_distance_median": s["min_distance"]["median"],
                     "steps_to_goal_median": s["steps_to_goal"]["median"],
                     "velocity_median": s["mean_velocity"]["median"],
                     "solve_hz_median": s.get("solve_hz", {}).get("median"),
                     "wall_s": res.run_s, "compile_s": res.compile_s, "summary": s,
                 }
+                if pl_name == "esn_mpc":
+                    e.update(_safety(args, res))
                 entries.append(e)
                 m = res.metrics
                 groups.append({
@@ -204,7 +231,8 @@ def run(args) -> int:
            "config": {k: getattr(args, k) for k in ("pedestrians", "trials", "crowd", "seed",
                                                      "steps", "holdout", "capacity",
                                                      "safety_distance", "ped_penalty",
-                                                     "safety_margin")},
+                                                     "safety_margin", "paper_constraints",
+                                                     "plan_distance")},
            "planners": planners, "machine": _machine(), "total_s": total}
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
@@ -216,6 +244,25 @@ def run(args) -> int:
     if args.out:
         _figures(args, groups, fig_runs, planners)
     return 0
+
+
+def _safety(args, res, holdout=None) -> dict:
+    """ESN-MPC's prediction containment and first-contact breakdown for the JSON."""
+    from zonojax.models import load_pretrained
+    from zonojax.mpc import STATUS_NAMES
+    from zonojax.sim import _evaluate_safety as S
+    from zonojax.sim._evaluate_registry import esn_mpc_config
+
+    h = holdout or args.holdout
+    cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance)
+    cont = S.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
+                                    cfg)
+    contacts = S.first_contacts(res, cont)
+    return {"prediction_miss_rate": cont["miss_rate"],
+            "prediction_miss_rate_inflated": cont["miss_rate_inflated"],
+            "prediction_pairs": cont["n"],
+            "prediction_margin_q95": cont["margin_q95"],
+            "first_contacts": S.contact_breakdown(contacts, STATUS_NAMES)}
 
 
 def _figures(args, groups, fig_runs, planners) -> None:
@@ -296,13 +343,15 @@ def run_replay(args) -> int:
         scene_sets[h] = read
     rows = []
     hdr = (f"{'scene':8s} {'file':16s} {'planner':19s} {'trials':>6s} {'ADE m':>6s} "
-           f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'min d m':>7s} {'wall s':>7s}")
+           f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'robot%':>6s} {'min d m':>7s} "
+           f"{'wall s':>7s}")
     t_start = time.perf_counter()
     for h in scenes:
         for pl_name in planners:
             try:
+                # the weights trained without h
                 planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
-                                       args.safety_margin, _lanes(args))  # trained without h
+                                       args.safety_margin, _lanes(args), args.plan_distance)
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
                 rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,
@@ -334,7 +383,8 @@ def run_replay(args) -> int:
             continue
         print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:19s} {r['trials']:6d} "
               f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {100 * r['success_rate']:8.0f} "
-              f"{100 * r['collision_rate']:6.0f} {_fmt(r['min_distance_median'], '7.2f')} "
+              f"{100 * r['collision_rate']:6.0f} {100 * r['robot_caused_collision_rate']:6.0f} "
+              f"{_fmt(r['min_distance_median'], '7.2f')} "
               f"{r['wall_s']:7.1f}")
     total = time.perf_counter() - t_start
     print(f"total {total:.1f} s; ADE/FDE: robot path vs the replaced person's real path "

@@ -11,6 +11,8 @@ Scenario schema (metres, radians, global frame)::
         "networks": "pretrained" | "demo",   # default: pretrained if shipped, else demo
         "holdout": "univ",
         "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 50,
+        "safety_distance": null,         # d (m): keep it from the predicted zonotopes
+        "prediction_inflation": 0.0, "clearance_growth": 0.0,   # with safety_distance
         "polish": true                   # MPCConfig.polish; on here (one solve: ~2 s more
       }                                  # compile), off in the library's default
     }
@@ -34,8 +36,11 @@ import math
 from importlib import resources
 
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
-                "sensing_radius", "max_iter", "polish"}
-_CONFIG_KEYS = ("ped_penalty", "safety_margin", "sensing_radius", "max_iter", "polish")
+                "sensing_radius", "max_iter", "polish", "safety_distance",
+                "prediction_inflation", "clearance_growth"}
+_CONFIG_KEYS = ("ped_penalty", "safety_margin", "sensing_radius", "max_iter", "polish",
+                "safety_distance", "prediction_inflation", "clearance_growth")
+_NULLABLE = ("ped_penalty", "sensing_radius", "safety_distance")
 _TOP_KEYS = ("robot", "goal", "pedestrians", "options")
 _ROBOT_KEYS = ("x", "y", "v", "theta")
 
@@ -98,9 +103,10 @@ def _options(options, n) -> dict:
     if not isinstance(options.get("polish", True), bool):
         raise ValueError("scenario field 'options.polish' must be true or false, got "
                          f"{options['polish']!r}")
-    for key in ("ped_penalty", "safety_margin", "sensing_radius"):
+    for key in ("ped_penalty", "safety_margin", "sensing_radius", "safety_distance",
+                "prediction_inflation", "clearance_growth"):
         if key in options:
-            if options[key] is None and key != "safety_margin":
+            if options[key] is None and key in _NULLABLE:
                 continue
             out[key] = _num(options[key], f"options.{key}")
     if "max_iter" in options:

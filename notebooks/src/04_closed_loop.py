@@ -25,7 +25,8 @@ SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (2, 30) if SMALL else (10, 100)
 CROWDS = ["sgan"] if SMALL else ["sgan", "social_force", "constant_velocity"]
 SIZES = [10] if SMALL else [5, 15, 30]
-planner = V.make_planner("esn_mpc", "univ", ped_penalty=100.0)  # as `zonojax navigate`
+# as `zonojax navigate`: hard pedestrian rows that keep d = 0.5 m from the predicted zonotopes
+planner = V.make_planner("esn_mpc", "univ")
 out = tempfile.mkdtemp()
 
 groups, runs = [], {}
@@ -39,7 +40,8 @@ for crowd_name in CROWDS:
         solve_s, _, _ = V.solve_times(planner, res, per_trial=2)  # seconds per solve
         s = res.summary(solve_s)
         print(f"{crowd_name:17s} {n:2d} peds: success {s['success_rate']:.0%}, collisions "
-              f"{s['collision_rate']:.0%}, min distance median {s['min_distance']['median']:.2f} m,"
+              f"{s['collision_rate']:.0%} (robot-caused {s['robot_caused_collision_rate']:.0%}),"
+              f" min distance median {s['min_distance']['median']:.2f} m,"
               f" solve {s['solve_hz']['median']:.0f} Hz (compile {res.compile_s:.0f} s)")
         m = res.metrics
         groups.append({"pedestrians": n, "crowd": crowd_name, "planner": "esn_mpc",

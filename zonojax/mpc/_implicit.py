@@ -29,8 +29,9 @@ network weight at the cost of one transposed solve).
 What it means: the derivative of the local solution map of the NLP at ``w*`` with its
 active set held, exact at a KKT point that is strictly complementary and where the active
 rows are linearly independent (generic). For plans that are not KKT points (status
-``INFEASIBLE``, ``BRAKE``) there is no solution map to differentiate and the derivative is
-zero; ``FEASIBLE`` plans (stopped at the cap) are treated as if they were KKT points.
+``INFEASIBLE``, ``BRAKE``, ``RECOVERY``) there is no solution map to differentiate and the
+derivative is zero; ``FEASIBLE`` and ``STALLED`` plans (stopped at the cap, or for lack of
+progress) are treated as if they were KKT points.
 """
 
 from __future__ import annotations
@@ -40,7 +41,15 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from zonojax.mpc._problem import FEASIBLE, SOLVED, MPCConfig, MPCProblem, Solution, WarmStart
+from zonojax.mpc._problem import (
+    FEASIBLE,
+    SOLVED,
+    STALLED,
+    MPCConfig,
+    MPCProblem,
+    Solution,
+    WarmStart,
+)
 from zonojax.mpc._solver import (
     _constraint_parts,
     _context,
@@ -48,6 +57,7 @@ from zonojax.mpc._solver import (
     _flat,
     _geometry,
     _solve_impl,
+    precise,
     rollout,
 )
 from zonojax.zonotope import Zonotope
@@ -91,6 +101,7 @@ def _kkt_point(config: MPCConfig, problem: MPCProblem, w, lam, status):
 
 
 @_kkt_point.defjvp
+@precise
 def _kkt_point_jvp(config, primals, tangents):
     problem, w, lam, status = primals
     dproblem = tangents[0]  # w and lam come from a solve of the held problem: no tangent
@@ -127,7 +138,7 @@ def _kkt_point_jvp(config, primals, tangents):
     # reverse mode could not transpose it)
     kkt = jnp.where(jnp.isfinite(kkt), kkt, 0.0)
     dw = _equilibrated_solve(kkt, rhs)[:n2]
-    is_kkt_point = (status == SOLVED) | (status == FEASIBLE)
+    is_kkt_point = (status == SOLVED) | (status == FEASIBLE) | (status == STALLED)
     return w, jnp.where(is_kkt_point, dw, 0.0)
 
 
@@ -146,6 +157,7 @@ def _equilibrated_solve(a, b, sweeps: int = 4):
     return c * (jnp.linalg.pinv(scaled) @ (r * b))
 
 
+@precise
 def _solve_implicit_impl(problem: MPCProblem, config: MPCConfig, warm_start):
     held = jax.lax.stop_gradient(problem)
     if warm_start is not None:

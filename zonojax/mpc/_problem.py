@@ -17,12 +17,17 @@ from zonojax.models import LATENT_DIM, OBS_LEN
 from zonojax.zonotope import Zonotope
 
 # status codes (Solution.status, int32 inside jit)
-SOLVED = 0  # KKT tolerances met, constraints satisfied within tol_feas
+SOLVED = 0  # stationarity test passed and every constraint holds within tol_feas
 FEASIBLE = 1  # iteration cap reached; the returned plan satisfies the constraints
 INFEASIBLE = 2  # no iterate satisfied the constraints; the least-violating one is returned
 BRAKE = 3  # non-finite numbers (bad input or a numerical failure): a braking plan is returned
+STALLED = 4  # the constraints hold, but the iterations stopped making progress before the
+#              stationarity test passed (trust region collapsed)
+RECOVERY = 5  # safety_distance set and no plan keeps it: the plan with the largest smallest
+#               predicted clearance among the least-violating iterate and the recovery
+#               candidates (brake / slow down / keep speed, each turning left, right, straight)
 STATUS_NAMES = {SOLVED: "solved", FEASIBLE: "feasible", INFEASIBLE: "infeasible",
-                BRAKE: "brake_fallback"}
+                BRAKE: "brake_fallback", STALLED: "stalled", RECOVERY: "recovery"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,7 +47,26 @@ class MPCConfig:
       sensing_radius: pedestrians whose current position is farther than this from the
         robot are dropped from the problem (4 m); ``None`` keeps every masked one.
       safety_margin: required ``margin`` of a pedestrian's centre outside the Minkowski
-        sum (m, 0 = the paper's strict ``> 0`` read as ``>= 0``).
+        sum (m, 0 = the paper's strict ``> 0`` read as ``>= 0``); the paper's form only.
+      safety_distance: ``None`` (default) = the paper's pedestrian rows (the pedestrian's
+        centre outside ``<c_ego, [G_ego G_k]>``). A number ``d`` (m) = Definition 1 instead:
+        the planned CoM position ``p_{q+1}`` at least ``d`` from every point of pedestrian
+        ``k``'s predicted zonotope ``Z^k_q``, for every step and observed pedestrian, as the
+        row ``d - max_i(|n_i . (p_{q+1} - c^k_q)| - h_i) <= 0`` over the zonotope's unit
+        facet normals (the largest slab distance, a lower bound of the Euclidean distance
+        to the zonotope, so the row is conservative). When no plan keeps ``d`` the solver
+        returns the plan with the largest smallest clearance it found (status
+        ``RECOVERY``). ``zonojax navigate`` sets it to the trials' ``d`` (0.5 m).
+      prediction_inflation: with ``safety_distance``, every pedestrian zonotope is grown by
+        this much (m) before ``d`` is measured from it, i.e. each step needs a clearance of
+        ``d + prediction_inflation`` from the network's zonotope: a calibrated margin for
+        where the pedestrians really go (``zonojax navigate`` uses the measured 95th
+        percentile of how far outside PPN's first zonotope they step, docs/loop.md).
+      clearance_growth: with ``safety_distance``, step ``q + 1`` needs a further
+        ``clearance_growth * q`` (m per step; 0 = the same clearance at every step). Tightening the
+        later steps leaves the next solve room: the plan's second position, which becomes
+        the next plan's first, keeps more than ``d``, so a small change of the predictions
+        between two solves does not leave the first step without a plan that keeps ``d``.
       ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);
         a number ``w`` = softened: the cost gets ``w * sum max(0, -margin)^2`` instead
         (the authors softened with a penalty of 100). Violations are reported either way.
@@ -102,6 +126,9 @@ class MPCConfig:
     body_half_width: float = 0.15
     sensing_radius: float | None = 4.0
     safety_margin: float = 0.0
+    safety_distance: float | None = None
+    prediction_inflation: float = 0.0
+    clearance_growth: float = 0.0
     ped_penalty: float | None = None
     zonotope_index: int = 0
     max_iter: int = 50
@@ -152,6 +179,9 @@ class MPCConfig:
         real("v_terminal")
         real("safety_margin")  # any sign: < 0 tolerates that much overlap
         real("sensing_radius", 0.0, strict=True, optional=True)  # None: no radius
+        real("safety_distance", 0.0, optional=True)  # None: the paper's rows
+        real("clearance_growth", 0.0)
+        real("prediction_inflation", 0.0)
         real("ped_penalty", 0.0, strict=True, optional=True)  # None: hard constraints
         for name in ("tol_feas", "tol_opt", "rho0"):
             real(name, 0.0, strict=True)
@@ -295,8 +325,9 @@ class Multipliers:
 
     velocity: ``(N, 2)`` for ``v_{q+1} <= v_max`` and ``v_{q+1} >= v_min``;
     containment: ``(N, 6)`` one per facet pair of the ego zonotope at step ``q+1``;
-    collision: ``(P, N)`` pedestrian ``k`` outside the Minkowski sum at step ``q+1`` (zero
-    when ``ped_penalty`` softens these).
+    collision: ``(P, N)`` pedestrian ``k`` outside the Minkowski sum at step ``q+1`` (with
+    ``safety_distance``: ``p_{q+1}`` at least ``d`` from ``Z^k_q``; zero when
+    ``ped_penalty`` softens these).
     """
 
     velocity: jax.Array

@@ -43,7 +43,7 @@ second initial guess (zero inputs) in the same vmapped loop and keeps the better
 from __future__ import annotations
 
 import math
-from functools import partial
+from functools import partial, wraps
 from typing import NamedTuple
 
 import jax
@@ -57,7 +57,9 @@ from zonojax.mpc._problem import (
     BRAKE,
     FEASIBLE,
     INFEASIBLE,
+    RECOVERY,
     SOLVED,
+    STALLED,
     MPCConfig,
     MPCProblem,
     Multipliers,
@@ -216,8 +218,30 @@ def facet_rows(center, gens, p):
     return jnp.where(ok, val, -1.0)
 
 
-def _collision_rows(config: MPCConfig, geo: Geometry):
-    """``safety_margin - margin(<c_ego, [G_ego G_k]>, c_k)``: ``(P, N)``."""
+def _keeps_distance(config: MPCConfig) -> bool:
+    """Definition 1 rows (``MPCConfig.safety_distance``) instead of the paper's."""
+    return config.safety_distance is not None
+
+
+def clearance(geo: Geometry, positions):
+    """Clearance (m) of the planned positions ``positions (N, 2)`` (``p_{q+1}``) from each
+    pedestrian's predicted zonotope ``Z^k_q``: ``(P, N)``, the largest slab distance
+    ``max_i |n_i . (p - c)| - h_i`` over the zonotope's facet pairs (positive outside; at
+    most the Euclidean distance to the zonotope, equal to it where the nearest point lies
+    on a facet, so a clearance ``>= d`` guarantees distance ``>= d``)."""
+    rows = facet_rows(geo.ped_center, geo.ped_gens, positions[None, :, :])
+    return jnp.max(rows, axis=-1)
+
+
+def _collision_rows(config: MPCConfig, geo: Geometry, positions=None):
+    """The pedestrian rows ``(P, N)``, ``<= 0`` when satisfied: the paper's
+    ``safety_margin - margin(<c_ego, [G_ego G_k]>, c_k)`` (functions of ``u_f0`` alone), or
+    with ``safety_distance`` ``d - clearance(geo, p_{q+1})`` (``positions (N, 2)``)."""
+    if _keeps_distance(config):
+        steps = jnp.arange(positions.shape[0], dtype=positions.dtype)
+        need = (config.safety_distance + config.prediction_inflation
+                + config.clearance_growth * steps)
+        return need - clearance(geo, positions)
     gens = jnp.concatenate(
         [jnp.broadcast_to(geo.ego_gens, geo.ped_gens.shape[:-1] + (6,)), geo.ped_gens], axis=-1)
     marg = jnp.max(facet_rows(geo.ego_center, gens, geo.ped_center), axis=-1)
@@ -229,7 +253,7 @@ def _constraint_parts(ctx: _Ctx, config: MPCConfig, xs, geo: Geometry):
     v = xs[1:, 2]
     g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)  # (N, 2)
     g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])  # (N, 6)
-    return g_vel, g_cont, _collision_rows(config, geo)
+    return g_vel, g_cont, _collision_rows(config, geo, xs[1:, :2])
 
 
 def _flat(parts, mask):
@@ -280,6 +304,20 @@ class _State(NamedTuple):
     viol_age: jax.Array  # iterations since then
 
 
+def precise(fn):
+    """``fn`` traced with float32 matrix products at full precision: on GPUs JAX's default
+    runs them in TF32/bf16, which the Newton steps and eigendecompositions do not survive
+    (on an H200 a third of the closed loop's solves then ended infeasible); on a CPU
+    nothing changes."""
+    @wraps(fn)
+    def wrapped(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapped
+
+
+@precise
 def _solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
                 polish: bool = True):
     if polish and _polishes(config):
@@ -427,7 +465,7 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     traced): ``False`` concludes at the starting point without iterating."""
     setup, st0 = _start(problem, config, warm_start, start, scan, polish)
     if active is not None:
-        st0 = st0._replace(done=~active)
+        st0 = st0._replace(done=st0.done | ~active)
     body = _ops(problem, config, setup).body
     st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
     return _conclude(problem, config, setup, st)
@@ -479,15 +517,22 @@ def _start(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
         u_star = scan.u_star
         grid_infeasible = some & (scan.v_star > config.tol_feas)
         w0 = w0.at[0].set(scan.feet[start])
-        lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_lo[start]))
-        ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_hi[start]))
-        coll_live = coll_live & ~grid_infeasible
+        if _keeps_distance(config):
+            # no first step keeps d from every pedestrian: no plan does; the recovery plan
+            # (_conclude) is the answer, so do not iterate
+            lb = lb.at[0].set(jnp.where(grid_infeasible, lb[0], scan.box_lo[start]))
+            ub = ub.at[0].set(jnp.where(grid_infeasible, ub[0], scan.box_hi[start]))
+        else:
+            lb = lb.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_lo[start]))
+            ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_hi[start]))
+            coll_live = coll_live & ~grid_infeasible
 
     setup = _Setup(lb, ub, coll_live, grid_infeasible)
     evaluate = _ops(problem, config, setup).evaluate
     st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
                  it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
-                 stall=jnp.int32(0), done=jnp.bool_(False), kkt=jnp.bool_(False),
+                 stall=jnp.int32(0), done=grid_infeasible & _keeps_distance(config),
+                 kkt=jnp.bool_(False),
                  stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
                  best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
                  viol_age=jnp.int32(0))
@@ -524,37 +569,49 @@ def _ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
     def cost_w(w_):
         return _cost(ctx, config, rollout(lip, ctx.x0, u_of(w_)))
 
-    def g_local(w_, geo0, dgeo):
-        """Velocity and containment rows; networks linearised in u_f0 around ``geo0``."""
+    keeps_d = _keeps_distance(config)
+    live = coll_live[:, None]
+
+    def g_local(w_, geo0, dgeo, peds=True):
+        """Velocity and containment rows (with ``safety_distance`` and ``peds`` the
+        pedestrian rows too, which then depend on the positions); networks linearised in
+        u_f0 around ``geo0``."""
         s0 = geo0[1]
         geo = jax.tree_util.tree_map(lambda a, d: a + d * (w_[0] - s0), geo0[0], dgeo)
         xs = rollout(lip, ctx.x0, u_of(w_))
         v = xs[1:, 2]
         g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)
         g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])
-        return jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
+        rows = [g_vel.reshape(-1), g_cont.reshape(-1)]
+        if keeps_d and peds:
+            gc = _collision_rows(config, geo, xs[1:, :2])
+            rows.append(jnp.where(live, gc, -1.0).reshape(-1))
+        return jnp.concatenate(rows)
 
     def evaluate(w) -> _Eval:
         """cost and its gradient; g and its Jacobian (m, 2N), at one point."""
         f, df = jax.value_and_grad(cost_w)(w)
         s0 = w[0]
         geo0, dgeo = jax.jvp(lambda s: _geometry(ctx, config, s), (s0,), (jnp.ones((), dt),))
-        # pedestrians: functions of u_f0 only -> one tangent
-        gc, dgc = jax.jvp(lambda gg: _collision_rows(config, gg), (geo0,), (dgeo,))
-        live = coll_live[:, None]
-        gc = jnp.where(live, gc, -1.0).reshape(-1)
-        dgc = jnp.where(live, dgc, 0.0).reshape(-1)
         lin = (geo0, s0)
         gl, jl = g_local(w, lin, dgeo), jax.jacfwd(g_local)(w, lin, dgeo)
+        if keeps_d:
+            return _Eval(f, df, gl, jl, geo0, dgeo)
+        # pedestrians: functions of u_f0 only -> one tangent
+        gc, dgc = jax.jvp(lambda gg: _collision_rows(config, gg), (geo0,), (dgeo,))
+        gc = jnp.where(live, gc, -1.0).reshape(-1)
+        dgc = jnp.where(live, dgc, 0.0).reshape(-1)
         g = jnp.concatenate([gl, gc])
         jc = jnp.zeros((gc.shape[0], 2 * n), dt).at[:, 0].set(dgc)
         jac = jnp.concatenate([jl, jc], axis=0)
         return _Eval(f, df, g, jac, geo0, dgeo)
 
     def lagrangian_hessian(w, lam_local, ev):
-        """Exact Hessian of ``cost + lam . g_local`` (networks linearised)."""
+        """Exact Hessian of ``cost + lam . g_local`` over the velocity and containment rows
+        (networks linearised); the pedestrian rows enter by Gauss-Newton only."""
         lin = (ev.geo0, w[0])
-        return jax.hessian(lambda w_: cost_w(w_) + lam_local @ g_local(w_, lin, ev.dgeo))(w)
+        return jax.hessian(lambda w_: cost_w(w_) + lam_local @ g_local(w_, lin, ev.dgeo,
+                                                                       peds=False))(w)
 
     def penalty(g, lam, rho):
         r = rho_vec(rho)
@@ -580,7 +637,7 @@ def _ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
         fell = best_viol < 0.99 * st.ref_viol
         ref_viol = jnp.where(fell, best_viol, st.ref_viol)
         viol_age = jnp.where(fell, 0, st.viol_age + 1)
-        hopeless = (grid_infeasible & (config.infeasible_patience > 0)
+        hopeless = ((grid_infeasible | keeps_d) & (config.infeasible_patience > 0)
                     & (best_viol > config.tol_feas)
                     & (viol_age >= config.infeasible_patience) & (st.outer >= 2))
 
@@ -642,10 +699,10 @@ def _ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
         # rank the candidates on a model: LIP, cost and zonotope geometry exact, the network
         # outputs linearised in u_f0 around w (exact for a ReLU net within its linear piece);
         # then evaluate only the best one exactly and accept it if the merit decreased
-        live = coll_live[:, None]
-
         def model_merit(c):
             lin = (ev.geo0, w[0])
+            if keeps_d:
+                return cost_w(c) + penalty(g_local(c, lin, ev.dgeo), lam_n, rho_n)
             geo = jax.tree_util.tree_map(lambda a_, d_: a_ + d_ * (c[0] - w[0]), ev.geo0, ev.dgeo)
             gc = jnp.where(live, _collision_rows(config, geo), -1.0).reshape(-1)
             gm = jnp.concatenate([g_local(c, lin, ev.dgeo), gc])
@@ -704,13 +761,108 @@ def _conclude(problem: MPCProblem, config: MPCConfig, setup: _Setup, st: _State)
     f_fin, g_fin = primal(w_fin)
     viol_fin = hard_violation(g_fin)
     ok = jnp.all(jnp.isfinite(w_fin)) & jnp.isfinite(f_fin) & jnp.all(jnp.isfinite(g_fin))
-    converged = (st.kkt | st.stalled) & take_last & ok
+    converged = st.kkt & take_last & ok
+    stalled = st.stalled & take_last & ok
     status = jnp.where(viol_fin > config.tol_feas, INFEASIBLE,
-                       jnp.where(converged, SOLVED, FEASIBLE))
+                       jnp.where(converged, SOLVED, jnp.where(stalled, STALLED, FEASIBLE)))
     status = jnp.where(ok, status, BRAKE).astype(jnp.int32)
     u_fin = jnp.where(ok, u_of(w_fin), _brake(ctx, config))
+    if _keeps_distance(config):
+        # no plan found that keeps d: the plan that keeps the most clearance instead
+        n_rows = 2 * config.horizon + config.horizon * config.n_rows_ego
+        ped_viol = jnp.max(g_fin[n_rows:], initial=-1.0)
+        recover = (status == INFEASIBLE) & (ped_viol > config.tol_feas)
+        u_fin = jax.lax.cond(recover, lambda: recovery_plan(ctx, config, u_fin), lambda: u_fin)
+        # a candidate can satisfy every row where the iterations found none: a plan that
+        # keeps d, not a recovery
+        kept = hard_violation(primal(u_fin.reshape(-1))[1]) <= config.tol_feas
+        status = jnp.where(recover, jnp.where(kept, FEASIBLE, RECOVERY), status)
+        status = status.astype(jnp.int32)
     return _finish(ctx, config, problem, u_fin, status, st, lam_hat=st.lam_hat,
                    converged=converged)
+
+
+# recovery candidates: target speeds (m/s; None = the current one, -1 = the slowest allowed,
+# backing away), turn rates as fractions of the heading-change bound
+_RECOVERY_SPEEDS = (-1.0, 0.0, None, 0.5, 1.0)
+_RECOVERY_TURNS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def _speed_plan(lip: lipmod.LIPParams, v0, v_target, n: int):
+    """Foot placements ``(n,)`` reaching ``v_target`` as fast as the box allows, then
+    holding it."""
+    wt = lip.omega * lip.step_time
+    c, k = math.cosh(wt), lip.omega * math.sinh(wt)
+    v, out = v0, []
+    for _ in range(n):
+        uf = jnp.clip((c * v - v_target) / k, *lip.u_f_bounds)
+        out.append(uf)
+        v = c * v - k * uf
+    return jnp.stack(out)
+
+
+def recovery_candidates(ctx: _Ctx, config: MPCConfig, u_best):
+    """Plans ``(S, T, N, 2)`` tried when no plan keeps the safety distance: for each target
+    speed (back away at the lowest speed allowed, stop, keep the current speed, 0.5 m/s,
+    1 m/s, each clipped to the velocity bounds and reached as fast as the foot box allows;
+    ``S - 1`` of them) a constant turn of each rate in ``_RECOVERY_TURNS`` (``T``), and last
+    ``u_best`` (the solver's least-violating plan, repeated ``T`` times)."""
+    lip, n = config.lip, config.horizon
+    v0 = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
+
+    def target(f):
+        if f is None:
+            return v0
+        return lip.v_bounds[0] if f < 0 else min(max(f, lip.v_bounds[0]), lip.v_bounds[1])
+
+    feet = jnp.stack([_speed_plan(lip, v0, target(f), n) for f in _RECOVERY_SPEEDS])
+    turns = jnp.asarray(_RECOVERY_TURNS, feet.dtype) * lip.u_dtheta_bounds[1]
+    plans = jnp.stack([jnp.broadcast_to(feet[:, None, :], (feet.shape[0], turns.shape[0], n)),
+                       jnp.broadcast_to(turns[None, :, None], (feet.shape[0], turns.shape[0],
+                                                                n))], axis=-1)
+    plans = jnp.clip(plans, lip.u_lower, lip.u_upper)
+    best = jnp.broadcast_to(u_best.astype(feet.dtype), (1, turns.shape[0], n, 2))
+    return jnp.concatenate([plans, best], axis=0)
+
+
+def recovery_plan(ctx: _Ctx, config: MPCConfig, u_best):
+    """The recovery plan ``(N, 2)``: among the :func:`recovery_candidates` that keep the
+    velocity bounds, the one with the largest smallest predicted clearance (beyond what
+    each step needs: ``safety_distance`` plus ``prediction_inflation`` plus
+    ``clearance_growth`` per step), the next step's first (it is the step that will be
+    taken, and the best predicted), then over the whole horizon, then the least total
+    shortfall over every step and pedestrian, then the lowest cost. A clearance that
+    meets what its step needs counts as met (0), so among the candidates that keep every
+    pedestrian row (the iterations may have failed on another row) the cheapest wins."""
+    plans = recovery_candidates(ctx, config, u_best)  # (S, T, N, 2)
+    live = ctx.mask[:, None] > 0
+    lip = config.lip
+
+    def score(geo, u):
+        xs = rollout(lip, ctx.x0, u)
+        # clearance beyond what each step needs (the rows' negatives)
+        spare = jnp.where(live, -_collision_rows(config, geo, xs[1:, :2]), jnp.inf)  # (P, N)
+        shortfall = jnp.sum(jnp.minimum(spare, 0.0))
+        v = xs[1:, 2]
+        v_ok = jnp.all((v <= lip.v_bounds[1] + config.tol_feas)
+                       & (v >= lip.v_bounds[0] - config.tol_feas))
+        first = jnp.where(v_ok, jnp.min(spare[:, 0], initial=jnp.inf), -jnp.inf)
+        worst = jnp.where(v_ok, jnp.min(spare, initial=jnp.inf), -jnp.inf)
+        return first, worst, shortfall, _cost(ctx, config, xs)
+
+    geos = jax.vmap(lambda u: _geometry(ctx, config, u[0, 0, 0]))(plans)  # one per speed
+    first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
+        lambda g, us: jax.vmap(lambda u: score(g, u))(us))(geos, plans))
+    # candidates that keep a row set (the iterations may have failed on the others, the
+    # ESN containment, say) count as equal there: among plans that keep every pedestrian
+    # row the cheapest wins, i.e. progress
+    tie = jnp.ones_like(first, bool)
+    for key in (first, worst, short):
+        key = jnp.where(key >= -config.tol_feas, 0.0, key)
+        key = jnp.where(tie, key, -jnp.inf)
+        tie = tie & (key >= jnp.max(key) - 1e-6)
+    k = jnp.argmin(jnp.where(tie & jnp.isfinite(cost), cost, jnp.inf))
+    return plans.reshape(-1, config.horizon, 2)[k]
 
 
 def _input_bounds(ctx: _Ctx, config: MPCConfig):
@@ -905,7 +1057,18 @@ def _unrefined(config, grid, gviol):
 def _foot_violation(ctx, config, feet):
     """Largest pedestrian-constraint violation (m) for each first foot placement ``feet:
     (K,)``; ``-1`` with no pedestrian, ``1e30`` where non-finite."""
-    gc = jax.vmap(lambda s: _collision_rows(config, _geometry(ctx, config, s)))(feet)
+    if _keeps_distance(config):
+        # only the first step's rows are functions of u_f0 alone: p_1 = p_0 + dp(u_f0)
+        def rows(s):
+            geo = _geometry(ctx, config, s)
+            p1 = ctx.x0[:2] + first_displacement(config.lip, ctx.x0, s)
+            first = Geometry(geo.ego_center[:1], geo.ego_gens[:1], geo.ped_center[:, :1],
+                             geo.ped_gens[:, :1])
+            return _collision_rows(config, first, p1[None, :])
+    else:
+        def rows(s):
+            return _collision_rows(config, _geometry(ctx, config, s))
+    gc = jax.vmap(rows)(feet)
     v = jnp.max(jnp.where(ctx.mask[None, :, None] > 0, gc, -1.0), axis=(1, 2), initial=-1.0)
     return jnp.where(jnp.isfinite(v), v, 1e30)
 
@@ -1083,6 +1246,7 @@ def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
 
 
 @partial(jax.jit, static_argnames=("config", "lanes"))
+@precise
 def _solve_batch_jit(problems, config, warm_start, lanes=None, active=None):
     sols = _solve_batch_pass(problems, config, warm_start, lanes, active)
     if _polishes(config):
@@ -1298,6 +1462,7 @@ def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
 
 
 @partial(jax.jit, static_argnames=("config",))
+@precise
 def plan_margins(problem: MPCProblem, config: MPCConfig, u) -> Margins:
     """Every constraint value of the plan ``u: (N, 2)`` (exact, no smoothing)."""
     ctx = _context(problem, config)
@@ -1310,12 +1475,14 @@ def plan_margins(problem: MPCProblem, config: MPCConfig, u) -> Margins:
 
 
 @partial(jax.jit, static_argnames=("config",))
+@precise
 def plan_geometry(problem: MPCProblem, config: MPCConfig, u_f0) -> Geometry:
     """The zonotopes for a first foot placement ``u_f0`` (what the constraints use)."""
     return _geometry(_context(problem, config), config, u_f0)
 
 
 @partial(jax.jit, static_argnames=("config",))
+@precise
 def plan_cost(problem: MPCProblem, config: MPCConfig, u):
     """Terminal cost of the plan ``u: (N, 2)`` (without any pedestrian penalty)."""
     ctx = _context(problem, config)

@@ -242,7 +242,9 @@ def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Plann
         return jnp.broadcast_to(jnp.stack([uf, jnp.zeros_like(uf)]), (n, 2))
 
     def plan(carry, obs, key):
-        u, info = solve(carry, obs)
+        # full-precision float32 products on GPUs too (as zonojax.mpc's solver)
+        with jax.default_matmul_precision("highest"):
+            u, info = solve(carry, obs)
         return u[0], jnp.concatenate([u[1:], u[-1:]], axis=0), info
 
     return Planner("lip_mpc_cv", capacity, init, plan, None)

@@ -5,16 +5,25 @@ from __future__ import annotations
 PLANNERS = ("esn_mpc", "esn_mpc_decoupled", "lip_mpc_cv", "social_force_robot")
 BASELINES = ("lip_mpc_cv", "esn_mpc_decoupled", "social_force_robot")
 CROWDS = ("sgan", "social_force", "constant_velocity")
+# m per planned step added to d (MPCConfig.clearance_growth) in the closed loop: docs/loop.md
+CLEARANCE_GROWTH = 0.05
+# m added to every predicted pedestrian zonotope (MPCConfig.prediction_inflation): the 95th
+# percentile of how far outside PPN's first zonotope the pedestrians stepped, docs/loop.md
+PREDICTION_INFLATION = 0.1
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
                  ped_penalty: float | None = None, safety_margin: float = 0.0,
-                 lanes: int | None = None):
-    """A planner by name. ``ped_penalty`` / ``safety_margin`` go to ESN-MPC's
-    :class:`zonojax.mpc.MPCConfig` (``None`` = hard pedestrian constraints, the default;
-    the authors softened them with a penalty of 100). ``lanes``: the coupled ESN-MPC
-    solves each step's trials as one work queue of that many lanes (``esn_mpc``'s
-    ``lanes``); the other planners have no queue and ignore it."""
+                 lanes: int | None = None, safety_distance: float | None = 0.5,
+                 clearance_growth: float = CLEARANCE_GROWTH,
+                 prediction_inflation: float = PREDICTION_INFLATION):
+    """A planner by name. ``safety_distance`` / ``ped_penalty`` / ``safety_margin`` go to
+    ESN-MPC's :class:`zonojax.mpc.MPCConfig`: by default the pedestrian rows keep
+    Definition 1's ``d = 0.5`` m between the planned positions and the predicted zonotopes,
+    hard (``ped_penalty=None``); ``safety_distance=None`` gives the paper's rows (the
+    authors softened them with a penalty of 100). ``lanes``: the coupled ESN-MPC solves
+    each step's trials as one work queue of that many lanes (``esn_mpc``'s ``lanes``); the
+    other planners have no queue and ignore it."""
     from zonojax.sim import evaluate as V
 
     if name == "social_force_robot":
@@ -22,16 +31,31 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
     if name == "lip_mpc_cv":
         return V.lip_mpc_cv(capacity=capacity)
     if name in ("esn_mpc", "esn_mpc_decoupled"):
-        from zonojax import mpc
         from zonojax.models import load_pretrained
 
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
-        cfg = mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin)
+        cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
+                             prediction_inflation)
         coupled = name == "esn_mpc"
         return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
                          lanes=lanes if coupled else None)
     raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
+
+
+def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
+                   safety_distance: float | None = 0.5,
+                   clearance_growth: float = CLEARANCE_GROWTH,
+                   prediction_inflation: float = PREDICTION_INFLATION):
+    """The :class:`zonojax.mpc.MPCConfig` of :func:`make_planner`'s ESN-MPC planners
+    (``clearance_growth`` and ``prediction_inflation`` only with a ``safety_distance``)."""
+    from zonojax import mpc
+
+    keeps = safety_distance is not None
+    return mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin,
+                         safety_distance=safety_distance,
+                         clearance_growth=clearance_growth if keeps else 0.0,
+                         prediction_inflation=prediction_inflation if keeps else 0.0)
 
 
 def make_crowd(name: str, holdout: str = "univ"):

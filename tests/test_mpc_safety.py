@@ -1,0 +1,243 @@
+"""ESN-MPC with Definition 1's safety distance (MPCConfig.safety_distance): returned plans
+re-checked against the predicted zonotopes with zonojax.zonotope and a brute-force polygon
+distance, the recovery plan against braking straight ahead, statuses that mean what they
+say, and a closed loop in which the robot walks around a pedestrian standing in its way."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from zonojax import mpc
+from zonojax import zonotope as zt
+from zonojax.mpc import _solver as S
+from zonojax.sim import crowds
+from zonojax.sim import env as E
+from zonojax.sim import evaluate as V
+
+P = 10  # the MPC tests' slot count (tests/test_mpc_solver.py)
+D = 0.5
+CFG = mpc.MPCConfig(safety_distance=D)
+
+
+@pytest.fixture(scope="module")
+def nets():
+    return mpc.demo_params()
+
+
+def _standing(points):
+    """Histories ``(n, 8, 2)`` of pedestrians standing at ``points``."""
+    pts = np.asarray(points, float).reshape(-1, 2)
+    return np.repeat(pts[:, None, :], 8, axis=1)
+
+
+def _walking(points, vel):
+    pts = np.asarray(points, float).reshape(-1, 2)
+    v = np.asarray(vel, float).reshape(-1, 2)
+    return pts[:, None, :] - v[:, None, :] * np.arange(7, -1, -1)[None, :, None]
+
+
+def _polygon_distance(z, p):
+    """Euclidean distance from ``p (2,)`` to the zonotope ``z`` (0 inside), by brute force
+    over its polygon's edges (zonojax.zonotope.vertices)."""
+    v = np.asarray(zt.vertices(z), float)
+    if float(zt.margin(z, jnp.asarray(p))) <= 0.0:
+        return 0.0
+    best = np.inf
+    for a, b in zip(v, np.roll(v, -1, axis=0)):
+        ab = b - a
+        t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-30), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(p - (a + t * ab))))
+    return best
+
+
+def _problems(nets):
+    pp, ep = nets
+    rng = np.random.default_rng(11)
+    out = []
+    for _ in range(6):
+        n = int(rng.integers(1, 6))
+        cur = rng.uniform([1.0, -2.0], [5.0, 2.0], size=(n, 2))
+        vel = rng.normal(0.0, 0.15, size=(n, 2))
+        out.append(mpc.make_problem([0.0, 0.0, float(rng.uniform(0.0, 0.8)), 0.0], [8.0, 0.5],
+                                    _walking(cur, vel), pp, ep, max_pedestrians=P))
+    return out
+
+
+def test_plans_keep_d_from_every_predicted_zonotope(nets):
+    """Every plan the solver calls feasible keeps its planned positions at least d from
+    every point of each observed pedestrian's zonotope (brute-force polygon distance);
+    ``solved`` plans also pass the stationarity test."""
+    checked = 0
+    statuses = []
+    for prob in _problems(nets):
+        sol = mpc.solve(prob, CFG)
+        status = int(sol.status)
+        statuses.append(status)
+        assert np.all(np.isfinite(np.asarray(sol.u)))
+        if status not in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED):
+            continue
+        if status == mpc.SOLVED:
+            assert float(sol.stats.stationarity) <= CFG.tol_opt
+        assert float(sol.stats.max_violation) <= CFG.tol_feas
+        geo = mpc.plan_geometry(prob, CFG, sol.u[0, 0])
+        mask = np.asarray(S._context(prob, CFG).mask) > 0
+        for k in np.flatnonzero(mask):
+            for q in range(CFG.horizon):
+                z = zt.Zonotope(geo.ped_center[k, q], geo.ped_gens[k, q])
+                p = np.asarray(sol.x[q + 1, :2], float)
+                assert float(zt.margin(z, jnp.asarray(p))) >= D - 1e-4
+                assert _polygon_distance(z, p) >= D - 1e-4
+                checked += 1
+    assert checked >= 20, (checked, statuses)
+
+
+def test_clearance_rows_are_zonotope_margins(nets):
+    """plan_margins' pedestrian rows are ``d - margin(Z^k_q, p_{q+1})`` exactly."""
+    prob = _problems(nets)[0]
+    u = jnp.tile(jnp.asarray([[0.1, 0.05]]), (4, 1))
+    m = mpc.plan_margins(prob, CFG, u)
+    geo = mpc.plan_geometry(prob, CFG, u[0, 0])
+    xs = mpc.rollout(CFG.lip, prob.x0, u)
+    want = D - zt.margin(zt.Zonotope(geo.ped_center, geo.ped_gens), xs[None, 1:, :2])
+    mask = np.asarray(prob.ped_mask)
+    np.testing.assert_allclose(np.asarray(m.collision)[mask], np.asarray(want)[mask],
+                               atol=1e-5)
+
+
+def _braking_clearance(prob):
+    """Smallest predicted clearance of braking straight ahead (computed here, not with the
+    solver's recovery code)."""
+    lip = CFG.lip
+    wt = lip.omega * lip.step_time
+    v, us = float(prob.x0[2]), []
+    for _ in range(CFG.horizon):
+        uf = float(np.clip(np.cosh(wt) * v / (lip.omega * np.sinh(wt)), *lip.u_f_bounds))
+        us.append([uf, 0.0])
+        v = np.cosh(wt) * v - lip.omega * np.sinh(wt) * uf
+    u = jnp.asarray(us)
+    geo = mpc.plan_geometry(prob, CFG, u[0, 0])
+    xs = mpc.rollout(lip, prob.x0, u)
+    marg = zt.margin(zt.Zonotope(geo.ped_center, geo.ped_gens), xs[None, 1:, :2])
+    return float(jnp.min(jnp.where(prob.ped_mask[:, None], marg, jnp.inf)))
+
+
+def test_recovery_keeps_at_least_the_clearance_of_braking(nets):
+    """No plan can keep d (pedestrians standing within d of the robot, or walking into
+    it): the status is RECOVERY and the plan's smallest clearance is at least braking's."""
+    pp, ep = nets
+    cases = [
+        mpc.make_problem([0.0, 0.0, 0.8, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp, ep,
+                         max_pedestrians=P),
+        mpc.make_problem([0.0, 0.0, 0.5, 0.0], [8.0, 0.0], _standing([[0.2, 0.25], [0.2, -0.25]]),
+                         pp, ep, max_pedestrians=P),
+        mpc.make_problem([0.0, 0.0, 1.0, 0.0], [8.0, 0.0],
+                         _walking([[0.6, 0.1], [0.5, -0.3]], [[-0.45, 0.0], [-0.3, 0.1]]),
+                         pp, ep, max_pedestrians=P),
+    ]
+    for prob in cases:
+        sol = mpc.solve(prob, CFG)
+        assert int(sol.status) == mpc.RECOVERY, mpc.STATUS_NAMES[int(sol.status)]
+        geo = mpc.plan_geometry(prob, CFG, sol.u[0, 0])
+        marg = zt.margin(zt.Zonotope(geo.ped_center, geo.ped_gens), sol.x[None, 1:, :2])
+        got = float(jnp.min(jnp.where(prob.ped_mask[:, None], marg, jnp.inf)))
+        assert got >= _braking_clearance(prob) - 1e-6
+        assert got < D  # it is a recovery: d is not kept
+        assert np.all(np.isfinite(np.asarray(sol.u)))
+
+
+def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets):
+    probs = _problems(nets)[:4]
+    batch = mpc.stack_problems(probs)
+    sols = mpc.solve_batch(batch, CFG)
+    assert np.all(np.isfinite(np.asarray(sols.u)))
+    keeps = (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
+    for i, prob in enumerate(probs):
+        one = mpc.solve(prob, CFG)
+        # the batched kernels reassociate sums: a plan can stop as solved in one program and
+        # one iteration short of the stationarity test (stalled) in the other
+        assert (int(one.status) in keeps) == (int(sols.status[i]) in keeps)
+        np.testing.assert_allclose(np.asarray(one.u[:2, 0]), np.asarray(sols.u[i, :2, 0]),
+                                   atol=5e-3)
+    before = S._solve_jit._cache_size()
+    mpc.solve(mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 0.0], np.zeros((0, 8, 2)), *nets,
+                               max_pedestrians=P), CFG)
+    assert S._solve_jit._cache_size() == before  # a different crowd size, same program
+
+
+def test_statuses_are_named_and_solved_means_stationary(nets):
+    assert mpc.STATUS_NAMES[mpc.STALLED] == "stalled"
+    assert mpc.STATUS_NAMES[mpc.RECOVERY] == "recovery"
+    assert len(set(mpc.STATUS_NAMES.values())) == len(mpc.STATUS_NAMES)
+    pp, ep = nets
+    prob = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [0.6, 0.1], np.zeros((0, 8, 2)), pp, ep,
+                            max_pedestrians=P)
+    sol = mpc.solve(prob, CFG)
+    assert int(sol.status) == mpc.SOLVED
+    assert float(sol.stats.stationarity) <= CFG.tol_opt and bool(sol.stats.converged)
+
+
+def test_config_checks_safety_distance():
+    for bad, exc in ((-0.1, ValueError), (float("nan"), ValueError), ("0.5", TypeError),
+                     (True, TypeError)):
+        with pytest.raises(exc, match="safety_distance"):
+            mpc.MPCConfig(safety_distance=bad)
+    assert mpc.MPCConfig().safety_distance is None  # the paper's rows by default
+
+
+@pytest.fixture(scope="module")
+def standing_run():
+    """Closed loop, shipped weights: a pedestrian stands on the straight line to the goal."""
+    env = E.EnvConfig(n_pedestrians=1, n_steps=40, goal=(8.0, 5.0))
+    sc = E.Scenario(
+        robot=jnp.asarray([[0.0, 5.0, 0.0, 0.0]]),
+        robot_history=jnp.full((1, 8, 2), jnp.asarray([0.0, 5.0])),
+        goal=jnp.asarray([[8.0, 5.0]]),
+        ped_histories=jnp.asarray(_standing([[4.0, 5.05]]))[None],
+        ped_velocities=jnp.zeros((1, 1, 2)),
+        ped_goals=jnp.asarray([[[4.0, 5.05]]]),
+        ped_mask=jnp.ones((1, 1), bool))
+    crowd = V.CrowdModel("constant_velocity", crowds.default_params("constant_velocity"),
+                         crowds.get_model("constant_velocity").step, wrap=False)
+    planner = V.make_planner("esn_mpc", "univ", capacity=P)
+    res = V.run_trials(env, crowd, planner, scenarios=sc, progress=False,
+                       record_observations=True)
+    return planner, res
+
+
+def test_robot_walks_around_a_standing_pedestrian(standing_run):
+    """The robot reaches the goal without coming closer than d to the standing pedestrian."""
+    _, res = standing_run
+    m = res.metrics
+    assert bool(m.success[0])
+    assert not bool(m.collision[0]) and float(m.min_distance[0]) >= D
+    ys = np.asarray(res.trajectory.robot[0, :, 1])
+    assert np.max(np.abs(ys - 5.0)) > 0.3  # it went around, not through
+
+
+def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run):
+    """The closed-loop containment check recomputes PPN's first zonotope from the recorded
+    observation and applied u_f0; it equals the zonotope of a fresh solve (planner.draw) on
+    the same observation and warm start, and its margins are zonojax.zonotope's."""
+    from zonojax.models import load_pretrained
+    from zonojax.sim import _evaluate_safety as SF
+    from zonojax.sim._evaluate_registry import esn_mpc_config
+
+    planner, res = standing_run
+    cfg = esn_mpc_config()
+    ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
+    cont = SF.prediction_containment(res, ppn, esn, cfg)
+    tr = res.trajectory
+    assert cont["n"] == int(np.sum(np.asarray(res.observations.ped_mask)
+                                   & np.asarray(tr.active)[:, :, None]))
+    for t in (1, 5, 10):  # (at t = 0 the pedestrian is just beyond the 4 m sensing radius)
+        pick = lambda tree: jax.tree.map(lambda a: jnp.asarray(a[0, t]), tree)  # noqa: E731
+        _, peds, _ = jax.jit(planner.draw)(pick(res.carries), pick(res.observations),
+                                            jax.random.PRNGKey(0))
+        z = zt.Zonotope(peds.center[0, 0], peds.generators[0, 0])
+        want = float(zt.margin(z, jnp.asarray(tr.ped_positions[0, t + 1, 0])))
+        assert abs(float(cont["margin"][0, t, 0]) - want) < 1e-4
+    assert 0.0 <= cont["miss_rate"] <= 1.0 and cont["miss_rate_inflated"] <= cont["miss_rate"]
+    # no collision here, so no first contact; the breakdown counts nothing
+    rows = SF.first_contacts(res, cont)
+    assert rows == [] and SF.contact_breakdown(rows, mpc.STATUS_NAMES)["contacts"] == 0

@@ -45,9 +45,11 @@ NOTES_TABLE_I = {
 }
 
 NOTES_TABLE_II = {
-    "pedestrian constraint": "the library's default is the hard constraint; `zonojax navigate` "
-                             "uses the paper's soft form (`--ped-penalty 100`, "
-                             "`MPCConfig(ped_penalty=100.0)`)",
+    "pedestrian constraint": "the library's default is the paper's row, hard; `zonojax "
+                             "navigate` keeps the safety distance instead (hard rows, "
+                             "`MPCConfig(safety_distance=0.5, prediction_inflation=0.1, "
+                             "clearance_growth=0.05)`); `--paper-constraints` is the paper's "
+                             "soft form (`MPCConfig(ped_penalty=100.0)`)",
     "iteration cap": "the paper's cap is IPOPT's iterations; ours caps Newton steps, all "
                      "outer loops together",
     "safety distance d": "the paper names d without a value",

@@ -231,9 +231,9 @@ def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run)
     assert cont["n"] == int(np.sum(np.asarray(res.observations.ped_mask)
                                    & np.asarray(tr.active)[:, :, None]))
     for t in (1, 5, 10):  # (at t = 0 the pedestrian is just beyond the 4 m sensing radius)
-        pick = lambda tree: jax.tree.map(lambda a: jnp.asarray(a[0, t]), tree)  # noqa: E731
-        _, peds, _ = jax.jit(planner.draw)(pick(res.carries), pick(res.observations),
-                                            jax.random.PRNGKey(0))
+        carry, obs = (jax.tree.map(lambda a, t=t: jnp.asarray(a[0, t]), tree)
+                      for tree in (res.carries, res.observations))
+        _, peds, _ = jax.jit(planner.draw)(carry, obs, jax.random.PRNGKey(0))
         z = zt.Zonotope(peds.center[0, 0], peds.generators[0, 0])
         want = float(zt.margin(z, jnp.asarray(tr.ped_positions[0, t + 1, 0])))
         assert abs(float(cont["margin"][0, t, 0]) - want) < 1e-4
@@ -241,3 +241,22 @@ def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run)
     # no collision here, so no first contact; the breakdown counts nothing
     rows = SF.first_contacts(res, cont)
     assert rows == [] and SF.contact_breakdown(rows, mpc.STATUS_NAMES)["contacts"] == 0
+
+
+def test_prediction_containment_without_pedestrian_slots():
+    """A crowd of zero slots (``navigate --pedestrians 0``) counts nothing, without
+    evaluating any network."""
+    from types import SimpleNamespace
+
+    from zonojax.sim import _evaluate_safety as SF
+
+    t, k = 5, 3
+    traj = SimpleNamespace(ped_positions=np.zeros((1, t + 1, 0, 2)),
+                           ped_valid=np.zeros((1, t + 1, 0), bool), u=np.zeros((1, t, 2)),
+                           active=np.ones((1, t), bool))
+    obs = SimpleNamespace(ped_mask=np.zeros((1, t, k), bool),
+                          ped_index=np.zeros((1, t, k), np.int32))
+    res = SimpleNamespace(observations=obs, trajectory=traj)
+    cont = SF.prediction_containment(res, None, None, CFG)
+    assert cont["n"] == 0 and cont["counted"].shape == (1, t, k)
+    assert not cont["counted"].any() and np.isnan(cont["miss_rate"])

@@ -18,7 +18,8 @@ from zonojax.zonotope import Zonotope
 
 # status codes (Solution.status, int32 inside jit)
 SOLVED = 0  # stationarity test passed and every constraint holds within tol_feas
-FEASIBLE = 1  # iteration cap reached; the returned plan satisfies the constraints
+FEASIBLE = 1  # the returned plan satisfies the constraints, unconverged: iteration cap, or
+#               (safety_distance) a recovery candidate that satisfies every row
 INFEASIBLE = 2  # no iterate satisfied the constraints; the least-violating one is returned
 BRAKE = 3  # non-finite numbers (bad input or a numerical failure): a braking plan is returned
 STALLED = 4  # the constraints hold, but the iterations stopped making progress before the
@@ -56,7 +57,7 @@ class MPCConfig:
         facet normals (the largest slab distance, a lower bound of the Euclidean distance
         to the zonotope, so the row is conservative). When no plan keeps ``d`` the solver
         returns the plan with the largest smallest clearance it found (status
-        ``RECOVERY``). ``zonojax navigate`` sets it to the trials' ``d`` (0.5 m).
+        ``RECOVERY``; hard rows only: ``ped_penalty`` softens these rows instead). ``zonojax navigate`` sets it to the trials' ``d`` (0.5 m).
       prediction_inflation: with ``safety_distance``, every pedestrian zonotope is grown by
         this much (m) before ``d`` is measured from it, i.e. each step needs a clearance of
         ``d + prediction_inflation`` from the network's zonotope: a calibrated margin for

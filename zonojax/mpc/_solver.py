@@ -767,8 +767,9 @@ def _conclude(problem: MPCProblem, config: MPCConfig, setup: _Setup, st: _State)
                        jnp.where(converged, SOLVED, jnp.where(stalled, STALLED, FEASIBLE)))
     status = jnp.where(ok, status, BRAKE).astype(jnp.int32)
     u_fin = jnp.where(ok, u_of(w_fin), _brake(ctx, config))
-    if _keeps_distance(config):
-        # no plan found that keeps d: the plan that keeps the most clearance instead
+    if _keeps_distance(config) and config.ped_penalty is None:
+        # no plan found that keeps d: the plan that keeps the most clearance instead (with
+        # softened rows the penalty already trades them against the goal: no recovery)
         n_rows = 2 * config.horizon + config.horizon * config.n_rows_ego
         ped_viol = jnp.max(g_fin[n_rows:], initial=-1.0)
         recover = (status == INFEASIBLE) & (ped_viol > config.tol_feas)

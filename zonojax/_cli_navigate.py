@@ -57,9 +57,11 @@ def register(sub) -> None:
                    help="ESN-MPC: hard pedestrian rows (augmented Lagrangian; the default "
                         "unless --paper-constraints)")
     p.add_argument("--safety-margin", type=float, default=0.0,
-                   help="ESN-MPC: required margin (m) of a pedestrian centre outside the "
-                        "Minkowski sum")
-    p.add_argument("--safety-distance", type=float, default=0.5, help="d (m)")
+                   help="ESN-MPC with --paper-constraints: required margin (m) of a "
+                        "pedestrian centre outside the Minkowski sum")
+    p.add_argument("--safety-distance", type=float, default=0.5,
+                   help="d (m): a collision is a centre distance below it, and ESN-MPC keeps "
+                        "it from the predicted zonotopes (unless --paper-constraints)")
     p.add_argument("--chunk", type=positive_int, default=10,
                    help="steps per compiled scan chunk")
     p.add_argument("--lanes", type=int, default=None,

@@ -773,10 +773,14 @@ def _conclude(problem: MPCProblem, config: MPCConfig, setup: _Setup, st: _State)
         n_rows = 2 * config.horizon + config.horizon * config.n_rows_ego
         ped_viol = jnp.max(g_fin[n_rows:], initial=-1.0)
         recover = (status == INFEASIBLE) & (ped_viol > config.tol_feas)
-        u_fin = jax.lax.cond(recover, lambda: recovery_plan(ctx, config, u_fin), lambda: u_fin)
-        # a candidate can satisfy every row where the iterations found none: a plan that
-        # keeps d, not a recovery
-        kept = hard_violation(primal(u_fin.reshape(-1))[1]) <= config.tol_feas
+
+        def recovered():
+            u = recovery_plan(ctx, config, u_fin)
+            # a candidate can satisfy every row where the iterations found none: a plan
+            # that keeps d, not a recovery
+            return u, hard_violation(primal(u.reshape(-1))[1]) <= config.tol_feas
+
+        u_fin, kept = jax.lax.cond(recover, recovered, lambda: (u_fin, jnp.bool_(False)))
         status = jnp.where(recover, jnp.where(kept, FEASIBLE, RECOVERY), status)
         status = status.astype(jnp.int32)
     return _finish(ctx, config, problem, u_fin, status, st, lam_hat=st.lam_hat,

@@ -44,6 +44,18 @@ def _freeze_enxt(params, dp):
     return {"params": p}
 
 
+def observation_problem(obs, ppn_params, esn_params):
+    """The :class:`zonojax.mpc.MPCProblem` ESN-MPC solves for an observation (one trial's,
+    or a batch's with leading axes on ``obs``): prior-mean latents."""
+    from zonojax import mpc
+
+    dt = obs.robot.dtype
+    lead = obs.robot.shape[:-1]
+    return mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn_params,
+                          esn_params, jnp.zeros(obs.ped_histories.shape[:-2] + (LATENT_DIM,), dt),
+                          jnp.zeros(lead + (LATENT_DIM,), dt))
+
+
 def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bool = True,
             name: str | None = None, lanes: int | None = None) -> Planner:
     """ESN-MPC (``coupled``) or its decoupled baseline as a closed-loop planner.
@@ -69,12 +81,7 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
                              "one work queue")
         lanes = static_int("esn_mpc", "lanes", lanes, lo=1)
 
-    def problem(obs, ppn, esn):  # one trial's, or a batch's (leading axes on obs)
-        dt = obs.robot.dtype
-        lead = obs.robot.shape[:-1]
-        return mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn, esn,
-                              jnp.zeros(obs.ped_histories.shape[:-2] + (LATENT_DIM,), dt),
-                              jnp.zeros(lead + (LATENT_DIM,), dt))
+    problem = observation_problem
 
     def nets(carry, obs):
         if coupled:

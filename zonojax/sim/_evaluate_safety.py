@@ -26,21 +26,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from zonojax.models import LATENT_DIM
-
 _WRAP_JUMP = 3.0  # m in one 0.4 s step: only a wrap at the arena edge moves a pedestrian so far
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def _predicted(ppn_params, esn_params, config, observations, u_f0):
     from zonojax import mpc
+    from zonojax.sim._evaluate_mpc import observation_problem
 
     def one(obs, uf):
-        dt = obs.robot.dtype
-        prob = mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn_params,
-                              esn_params, jnp.zeros(obs.ped_histories.shape[:-2] + (LATENT_DIM,), dt),
-                              jnp.zeros((LATENT_DIM,), dt))
-        geo = mpc.plan_geometry(prob, config, uf)
+        geo = mpc.plan_geometry(observation_problem(obs, ppn_params, esn_params), config, uf)
         return geo.ped_center[:, 0], geo.ped_gens[:, 0]
 
     return jax.vmap(jax.vmap(one))(observations, u_f0)

@@ -215,6 +215,42 @@ def test_robot_walks_around_a_standing_pedestrian(standing_run):
     assert np.max(np.abs(ys - 5.0)) > 0.3  # it went around, not through
 
 
+def _head_on_run():
+    """Closed loop, shipped weights: a pedestrian walks at 1 m/s straight at the robot
+    (constant velocity, it does not react); the same environment as ``standing_run``."""
+    env = E.EnvConfig(n_pedestrians=1, n_steps=40, goal=(8.0, 5.0))
+    back = np.arange(-7, 1)[:, None] * 0.4  # s, the 8 past frames
+    sc = E.Scenario(
+        robot=jnp.asarray([[0.0, 5.0, 1.0, 0.0]]),
+        robot_history=jnp.asarray(np.array([0.0, 5.0]) + back * [1.0, 0.0])[None],
+        goal=jnp.asarray([[8.0, 5.0]]),
+        ped_histories=jnp.asarray(np.array([5.0, 5.0]) + back * [-1.0, 0.0])[None, None],
+        ped_velocities=jnp.asarray([[[-1.0, 0.0]]]),
+        ped_goals=jnp.asarray([[[-20.0, 5.0]]]),
+        ped_mask=jnp.ones((1, 1), bool))
+    crowd = V.CrowdModel("constant_velocity", crowds.default_params("constant_velocity"),
+                         crowds.get_model("constant_velocity").step, wrap=False)
+    planner = V.make_planner("esn_mpc", "univ", capacity=P)
+    return V.run_trials(env, crowd, planner, scenarios=sc, progress=False)
+
+
+def test_robot_steps_aside_from_a_pedestrian_walking_at_it():
+    """A pedestrian walks at 1 m/s straight at the robot and does not react: once it is
+    close no plan keeps d, and the recovery plan (turn aside, then walk on) takes the robot
+    past it at more than d, instead of backing off until it is walked into."""
+    m = _head_on_run().metrics
+    assert bool(m.success[0]) and not bool(m.collision[0])
+    assert float(m.min_distance[0]) >= D
+    assert int(np.asarray(m.status_counts)[0, mpc.RECOVERY]) > 0  # it was a recovery
+
+
+def test_config_checks_recovery_horizon():
+    for bad, exc in ((-1, ValueError), (2.0, TypeError), (True, TypeError)):
+        with pytest.raises(exc, match="recovery_horizon"):
+            mpc.MPCConfig(recovery_horizon=bad)
+    assert mpc.MPCConfig().recovery_horizon == 0  # the MPC horizon
+
+
 def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run):
     """The closed-loop containment check recomputes PPN's first zonotope from the recorded
     observation and applied u_f0; it equals the zonotope of a fresh solve (planner.draw) on

@@ -115,7 +115,13 @@ def test_weight_sensitivity_matches_resolving(problem):
         for j, (name, weight) in enumerate((("W1", cfg.w_pos), ("W2", cfg.w_heading))):
             step = np.eye(2)[j] * 0.01 / weight
             up, dn = resolve(1.0 + step), resolve(1.0 - step)
-            assert int(up.status) == int(dn.status) == mpc.SOLVED
+            # both re-solves at a KKT point: solved, or stalled that close to one (the trust
+            # region can collapse short of tol_opt = 1e-9 on some CPUs); 1e-6 moves u by far
+            # less than the 6e-5 the difference quotient below resolves
+            for sol in (up, dn):
+                assert int(sol.status) in (mpc.SOLVED, mpc.STALLED)
+                assert float(sol.stats.stationarity) <= 1e-6
+                assert float(sol.stats.max_violation) <= 1e-9
             fd = (np.asarray(up.u) - np.asarray(dn.u)) / 0.02
             assert w[name]["u"].shape == (cfg.horizon, 2)
             assert np.all(np.isfinite(w[name]["u"])) and np.all(np.isfinite(w[name]["outputs"][:2]))

@@ -25,8 +25,9 @@ BRAKE = 3  # non-finite numbers (bad input or a numerical failure): a braking pl
 STALLED = 4  # the constraints hold, but the iterations stopped making progress before the
 #              stationarity test passed (trust region collapsed)
 RECOVERY = 5  # safety_distance set and no plan keeps it: the plan with the largest smallest
-#               predicted clearance among the least-violating iterate and the recovery
-#               candidates (brake / slow down / keep speed, each turning left, right, straight)
+#               predicted clearance over recovery_horizon steps among the least-violating
+#               iterate and the recovery candidates (back away / stop / keep speed / walk
+#               on, each turning left, right or straight; turn on the spot, then walk)
 STATUS_NAMES = {SOLVED: "solved", FEASIBLE: "feasible", INFEASIBLE: "infeasible",
                 BRAKE: "brake_fallback", STALLED: "stalled", RECOVERY: "recovery"}
 
@@ -57,7 +58,8 @@ class MPCConfig:
         facet normals (the largest slab distance, a lower bound of the Euclidean distance
         to the zonotope, so the row is conservative). When no plan keeps ``d`` the solver
         returns the plan with the largest smallest clearance it found (status
-        ``RECOVERY``; hard rows only: ``ped_penalty`` softens these rows instead). ``zonojax navigate`` sets it to the trials' ``d`` (0.5 m).
+        ``RECOVERY``; hard rows only: ``ped_penalty`` softens these rows instead).
+        ``zonojax navigate`` sets it to the trials' ``d`` (0.5 m).
       prediction_inflation: with ``safety_distance``, every pedestrian zonotope is grown by
         this much (m) before ``d`` is measured from it, i.e. each step needs a clearance of
         ``d + prediction_inflation`` from the network's zonotope: a calibrated margin for
@@ -68,6 +70,13 @@ class MPCConfig:
         later steps leaves the next solve room: the plan's second position, which becomes
         the next plan's first, keeps more than ``d``, so a small change of the predictions
         between two solves does not leave the first step without a plan that keeps ``d``.
+      recovery_horizon: with ``safety_distance``, the steps ``M`` the recovery candidates
+        are scored over (0, or anything below ``horizon``: the horizon itself). Beyond step
+        ``N`` the pedestrian zonotopes move on at their last predicted velocity; the plan
+        returned is the chosen candidate's first ``N`` steps. Looking ahead ranks turning
+        aside from a pedestrian walking at the robot above backing away from it (which keeps
+        the most clearance for a step or two, then loses it); ``zonojax navigate`` uses 10
+        (4 s), docs/loop.md has the measured effect.
       ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);
         a number ``w`` = softened: the cost gets ``w * sum max(0, -margin)^2`` instead
         (the authors softened with a penalty of 100). Violations are reported either way.
@@ -130,6 +139,7 @@ class MPCConfig:
     safety_distance: float | None = None
     prediction_inflation: float = 0.0
     clearance_growth: float = 0.0
+    recovery_horizon: int = 0
     ped_penalty: float | None = None
     zonotope_index: int = 0
     max_iter: int = 50
@@ -193,6 +203,7 @@ class MPCConfig:
         for name in ("max_iter", "inner_iter"):
             integer(name, 1)
         integer("grid_points", 0)  # 0 or 1: no scan
+        integer("recovery_horizon", 0)  # below horizon (0): the horizon
         integer("infeasible_patience", 0)  # 0: disabled
         integer("cold_starts", 1)
         if self.cold_starts > 2:

@@ -10,13 +10,17 @@ CLEARANCE_GROWTH = 0.05
 # m added to every predicted pedestrian zonotope (MPCConfig.prediction_inflation): the 95th
 # percentile of how far outside PPN's first zonotope the pedestrians stepped, docs/loop.md
 PREDICTION_INFLATION = 0.1
+# steps (0.4 s each) over which a recovery plan is scored (MPCConfig.recovery_horizon):
+# docs/loop.md
+RECOVERY_HORIZON = 10
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
                  ped_penalty: float | None = None, safety_margin: float = 0.0,
                  lanes: int | None = None, safety_distance: float | None = 0.5,
                  clearance_growth: float = CLEARANCE_GROWTH,
-                 prediction_inflation: float = PREDICTION_INFLATION):
+                 prediction_inflation: float = PREDICTION_INFLATION,
+                 recovery_horizon: int = RECOVERY_HORIZON):
     """A planner by name. ``safety_distance`` / ``ped_penalty`` / ``safety_margin`` go to
     ESN-MPC's :class:`zonojax.mpc.MPCConfig`: by default the pedestrian rows keep
     Definition 1's ``d = 0.5`` m between the planned positions and the predicted zonotopes,
@@ -36,7 +40,7 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
         cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
-                             prediction_inflation)
+                             prediction_inflation, recovery_horizon)
         coupled = name == "esn_mpc"
         return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
                          lanes=lanes if coupled else None)
@@ -46,16 +50,19 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
 def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                    safety_distance: float | None = 0.5,
                    clearance_growth: float = CLEARANCE_GROWTH,
-                   prediction_inflation: float = PREDICTION_INFLATION):
+                   prediction_inflation: float = PREDICTION_INFLATION,
+                   recovery_horizon: int = RECOVERY_HORIZON):
     """The :class:`zonojax.mpc.MPCConfig` of :func:`make_planner`'s ESN-MPC planners
-    (``clearance_growth`` and ``prediction_inflation`` only with a ``safety_distance``)."""
+    (``clearance_growth``, ``prediction_inflation`` and ``recovery_horizon`` only with a
+    ``safety_distance``)."""
     from zonojax import mpc
 
     keeps = safety_distance is not None
     return mpc.MPCConfig(ped_penalty=ped_penalty, safety_margin=safety_margin,
                          safety_distance=safety_distance,
                          clearance_growth=clearance_growth if keeps else 0.0,
-                         prediction_inflation=prediction_inflation if keeps else 0.0)
+                         prediction_inflation=prediction_inflation if keeps else 0.0,
+                         recovery_horizon=recovery_horizon if keeps else 0)
 
 
 def make_crowd(name: str, holdout: str = "univ"):

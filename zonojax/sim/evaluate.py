@@ -32,16 +32,23 @@ from zonojax.sim._evaluate_planners import (
 )
 from zonojax.sim._evaluate_registry import (
     BASELINES,
+    CLEARANCE_GROWTH,
     CROWDS,
     PLANNERS,
+    PREDICTION_INFLATION,
+    RECOVERY_HORIZON,
+    esn_mpc_config,
     make_crowd,
     make_planner,
 )
 
 __all__ = [
     "BASELINES",
+    "CLEARANCE_GROWTH",
     "CROWDS",
     "PLANNERS",
+    "PREDICTION_INFLATION",
+    "RECOVERY_HORIZON",
     "CVMPCConfig",
     "CrowdModel",
     "LoopState",
@@ -54,6 +61,7 @@ __all__ = [
     "compile_cache_size",
     "crowd_from_scenario",
     "esn_mpc",
+    "esn_mpc_config",
     "goal_tracker",
     "initial_state",
     "last_sharding_devices",

@@ -231,7 +231,9 @@ def _head_on_run():
     crowd = V.CrowdModel("constant_velocity", crowds.default_params("constant_velocity"),
                          crowds.get_model("constant_velocity").step, wrap=False)
     planner = V.make_planner("esn_mpc", "univ", capacity=P)
-    return V.run_trials(env, crowd, planner, scenarios=sc, progress=False)
+    # recorded like standing_run: the same program, compiled once
+    return V.run_trials(env, crowd, planner, scenarios=sc, progress=False,
+                        record_observations=True)
 
 
 def test_robot_steps_aside_from_a_pedestrian_walking_at_it():

@@ -919,7 +919,9 @@ def recovery_plan(ctx: _Ctx, config: MPCConfig, u_best):
         # already inside that, the clearance it has (at least d): walking on at it ties
         # with backing off and the cheaper one, progress, wins (measured against the full
         # need, a robot beside a standing pedestrian never moves again)
-        now = clearance(geo, jnp.broadcast_to(ctx.x0[:2], (m, 2)))[:, :1]  # (P, 1)
+        first_step = geo._replace(ped_center=geo.ped_center[:, :1],
+                                  ped_gens=geo.ped_gens[:, :1])
+        now = clearance(first_step, ctx.x0[None, :2])  # (P, 1)
         keep = jnp.minimum(need, jnp.maximum(now, config.safety_distance))
         keep = keep.at[:, 0].set(config.safety_distance - _RECOVERY_FIRST_SLACK)
         spare = jnp.where(live, clearance(geo, xs[1:, :2]) - keep, jnp.inf)  # (P, M)

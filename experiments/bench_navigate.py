@@ -38,7 +38,7 @@ def main() -> None:
     if any(n < 1 for n in a.lanes):
         p.error("--lanes must be >= 1")
 
-    from zonojax._cli_navigate import _machine
+    from zonojax.cli._navigate import _machine
     from zonojax.sim import env as E
     from zonojax.sim import evaluate as V
     from zonojax.sim.evaluate import make_crowd, make_planner

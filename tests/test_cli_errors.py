@@ -95,7 +95,7 @@ def test_plan_scenario_is_a_directory(capsys, tmp_path, monkeypatch):
     err = _cli_error(capsys, ["plan", "--scenario", str(tmp_path)])
     assert "directory" in err.lower() and str(tmp_path) in err
     # an OSError that names no file is not about the user's input: not hidden
-    import zonojax._cli_demo as demo
+    import zonojax.cli._demo as demo
 
     def boom(args):
         raise OSError("the disk is on fire")
@@ -137,7 +137,7 @@ def test_full_order_plan_must_match_steps(capsys, tmp_path):
 
 
 def test_full_order_plan_shapes_accepted(tmp_path):
-    from zonojax._cli_fullorder import _load_plan
+    from zonojax.cli._fullorder import _load_plan
 
     ok = np.zeros((6, 4), np.float32)
     for i, arr in enumerate((ok, ok[None], np.zeros((3, 6, 4)))):
@@ -160,7 +160,7 @@ def test_full_order_plan_text_file(capsys, tmp_path):
 
 # 10: demo --out
 def test_demo_output_path(tmp_path):
-    from zonojax._cli_demo import output_path
+    from zonojax.cli._demo import output_path
 
     assert output_path(tmp_path) == tmp_path / "demo.png"
     assert output_path(tmp_path / "pic") == tmp_path / "pic.png"

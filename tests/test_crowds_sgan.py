@@ -209,7 +209,7 @@ def test_short_training_lowers_losses_on_real_data():
 def test_shipped_weights_reproduce_recorded_subset_accuracy(holdout, tmp_path):
     import json
 
-    from zonojax._cli_sgan import SUBSET_SCENES
+    from zonojax.cli._sgan import SUBSET_SCENES
     from zonojax.cli import main
 
     card = sg.load_card(holdout)

@@ -8,7 +8,7 @@ import pytest
 
 from zonojax import cli, mpc
 from zonojax import zonotope as zt
-from zonojax._cli_plan import parse_scenario
+from zonojax.cli._plan import parse_scenario
 
 
 def _good():
@@ -65,12 +65,15 @@ def test_good_scenario_options_and_shipped_example():
     assert opts["max_pedestrians"] == 1 and opts["max_iter"] == 7
     assert isinstance(opts["max_iter"], int) and opts["ped_penalty"] is None
     d = _good()
-    d["options"].update(safety_distance=0.5, prediction_inflation=0.1, clearance_growth=0.05)
+    d["options"].update(safety_distance=0.5, prediction_inflation=0.1, clearance_growth=0.05,
+                        speed_inflation=0.15, recovery_horizon=10.0)
     opts = parse_scenario(d)["options"]
-    assert (opts["safety_distance"], opts["prediction_inflation"],
-            opts["clearance_growth"]) == (0.5, 0.1, 0.05)
+    assert (opts["safety_distance"], opts["prediction_inflation"], opts["clearance_growth"],
+            opts["speed_inflation"], opts["recovery_horizon"]) == (0.5, 0.1, 0.05, 0.15, 10)
+    assert isinstance(opts["recovery_horizon"], int)
     for bad in ({"safety_distance": -1.0}, {"clearance_growth": "x"},
-                {"prediction_inflation": -0.1}):
+                {"prediction_inflation": -0.1}, {"speed_inflation": -0.1},
+                {"recovery_horizon": 2.5}):
         d = _good()
         d["options"].update(bad)
         with pytest.raises(ValueError, match=f"options.{next(iter(bad))}"):

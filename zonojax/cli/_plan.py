@@ -13,6 +13,7 @@ Scenario schema (metres, radians, global frame)::
         "ped_penalty": null, "safety_margin": 0.0, "sensing_radius": 4.0, "max_iter": 50,
         "safety_distance": null,         # d (m): keep it from the predicted zonotopes
         "prediction_inflation": 0.0, "clearance_growth": 0.0,   # with safety_distance
+        "speed_inflation": 0.0, "recovery_horizon": 0,          # with safety_distance
         "polish": true                   # MPCConfig.polish; on here (one solve: ~2 s more
       }                                  # compile), off in the library's default
     }
@@ -37,9 +38,11 @@ from importlib import resources
 
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
                 "sensing_radius", "max_iter", "polish", "safety_distance",
-                "prediction_inflation", "clearance_growth"}
+                "prediction_inflation", "clearance_growth", "speed_inflation",
+                "recovery_horizon"}
 _CONFIG_KEYS = ("ped_penalty", "safety_margin", "sensing_radius", "max_iter", "polish",
-                "safety_distance", "prediction_inflation", "clearance_growth")
+                "safety_distance", "prediction_inflation", "clearance_growth",
+                "speed_inflation", "recovery_horizon")
 _NULLABLE = ("ped_penalty", "sensing_radius", "safety_distance")
 _TOP_KEYS = ("robot", "goal", "pedestrians", "options")
 _ROBOT_KEYS = ("x", "y", "v", "theta")
@@ -104,13 +107,16 @@ def _options(options, n) -> dict:
         raise ValueError("scenario field 'options.polish' must be true or false, got "
                          f"{options['polish']!r}")
     for key in ("ped_penalty", "safety_margin", "sensing_radius", "safety_distance",
-                "prediction_inflation", "clearance_growth"):
+                "prediction_inflation", "clearance_growth", "speed_inflation"):
         if key in options:
             if options[key] is None and key in _NULLABLE:
                 continue
             out[key] = _num(options[key], f"options.{key}")
     if "max_iter" in options:
         out["max_iter"] = _int(options["max_iter"], "options.max_iter", 1)
+    if "recovery_horizon" in options:
+        out["recovery_horizon"] = _int(options["recovery_horizon"], "options.recovery_horizon",
+                                       0)
     for key in _CONFIG_KEYS:  # MPCConfig's own checks (ranges), named like the scenario's
         if key in out:
             try:

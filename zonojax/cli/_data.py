@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from zonojax._cli_common import HOLDOUTS, positive_int
+from zonojax.cli._common import HOLDOUTS, positive_int
 
 
 def register(sub) -> None:

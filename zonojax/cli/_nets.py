@@ -2,14 +2,14 @@
 
 ``train`` and ``eval`` are shared parents: each model adds itself as a sub-command of them
 (``zonojax train <model>``); whichever module registers first creates the parent (the
-same protocol as ``zonojax._cli_sgan``).
+same protocol as ``zonojax.cli._sgan``).
 """
 
 from __future__ import annotations
 
 import json
 
-from zonojax._cli_common import HOLDOUTS, model_parsers, positive_int
+from zonojax.cli._common import HOLDOUTS, model_parsers, positive_int
 
 
 def register(sub) -> None:

@@ -10,7 +10,7 @@ import json
 import platform
 import time
 
-from zonojax._cli_common import HOLDOUTS, model_parsers, positive_int
+from zonojax.cli._common import HOLDOUTS, model_parsers, positive_int
 
 PUBLISHED = {
     # Gupta et al. 2018, Table 1: ADE / FDE (m), 8 observed / 12 predicted, best of 20.

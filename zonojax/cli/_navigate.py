@@ -17,8 +17,8 @@ import platform
 import sys
 import time
 
-from zonojax._cli_common import HOLDOUTS as _DATA_HOLDOUTS
-from zonojax._cli_common import nonnegative_int, positive_int
+from zonojax.cli._common import HOLDOUTS as _DATA_HOLDOUTS
+from zonojax.cli._common import nonnegative_int, positive_int
 from zonojax.sim._evaluate_registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
 
 HOLDOUTS = ("univ",) + tuple(h for h in _DATA_HOLDOUTS if h != "univ")  # univ first: the default
@@ -67,8 +67,8 @@ def register(sub) -> None:
     p.add_argument("--lanes", type=int, default=None,
                    help="ESN-MPC: solve each step's trials as one work queue of this many "
                         "lanes (the arrived trials cost nothing); 0 = vmap the trials in "
-                        f"lockstep (default: {CPU_LANES} on a CPU, where the queue ran 1000 "
-                        "trials 5.3x faster; lockstep on accelerators)")
+                        f"lockstep (default: {CPU_LANES} on a CPU, where a lockstep step waits "
+                        "for its slowest solve; lockstep on accelerators)")
     p.add_argument("--timing-steps", type=nonnegative_int, default=3,
                    help="solve-time samples per trial (0: skip timing)")
     p.add_argument("--replay", nargs="*", default=None, metavar="HOLDOUT",
@@ -118,7 +118,7 @@ def _statuses(e: dict) -> str:
     return " ".join(f"{names.get(i, str(i))} {c}" for i, c in enumerate(counts) if c)
 
 
-CPU_LANES = 16  # work-queue lanes by default on a CPU (BENCHMARKS.md, closed loop)
+CPU_LANES = 16  # work-queue lanes by default on a CPU (bench_navigate.py --lanes measures it)
 
 
 def _lanes(args):

@@ -11,13 +11,13 @@ import importlib
 import sys
 
 COMMAND_MODULES = [
-    "zonojax._cli_demo",
-    "zonojax._cli_data",
-    "zonojax._cli_nets",
-    "zonojax._cli_fullorder",
-    "zonojax._cli_navigate",
-    "zonojax._cli_sgan",
-    "zonojax._cli_plan",
+    "zonojax.cli._demo",
+    "zonojax.cli._data",
+    "zonojax.cli._nets",
+    "zonojax.cli._fullorder",
+    "zonojax.cli._navigate",
+    "zonojax.cli._sgan",
+    "zonojax.cli._plan",
 ]
 
 

@@ -31,7 +31,8 @@ HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
 PARTS = ("train", "val", "test")
 ENV_VAR = "ZONOJAX_DATA"
 FRAME_STEP = 10
-DT = 0.4  # seconds between annotated frames
+DT = 0.4  # seconds between annotated frames: one LIP step, one crowd and planner step
+OBS_LEN = 8  # observed positions per agent (the last is the current one), DT apart
 _MAX_EXACT = 2.0 ** 53  # every integer up to this is a float64
 
 

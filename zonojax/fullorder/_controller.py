@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from zonojax._checks import finite_real, static_bool, static_int
+from zonojax.data import DT
 from zonojax.fullorder._kinematics import (
     MOTORS,
     SERIAL_JOINTS,
@@ -81,7 +82,7 @@ class ControllerConfig:
     tuples of floats (the config stays hashable, a static ``jit`` argument).
     """
 
-    step_time: float = 0.4  # s
+    step_time: float = DT  # s, one LIP step
     step_width: float = 0.4  # m, lateral distance between feet
     pelvis_height: float = 0.95  # m, pelvis origin above the ground
     com_height: float = 0.90  # m, CoM height used by ALIP (measured ~0.9 on the model)

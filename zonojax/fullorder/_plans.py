@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from zonojax._checks import finite_real
+from zonojax.data import DT
 
 
-def contact_times(n: int, step_time: float = 0.4) -> np.ndarray:
+def contact_times(n: int, step_time: float = DT) -> np.ndarray:
     """``(n,)`` times (s) of the robot's state 0 (start, standing) and its foot contacts
     ``1 .. n - 1``: it starts half-way through a step, so contact ``j`` is at
     ``step_time (j - 1/2)``."""

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from zonojax._checks import finite_real, real_pair, shaped
+from zonojax.data import DT
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +30,7 @@ class LIPParams:
     list is accepted).
     """
 
-    step_time: float = 0.4  # s, one dataset frame
+    step_time: float = DT  # s, one dataset frame
     com_height: float = 1.02  # m
     gravity: float = 9.81  # m/s^2
     u_f_bounds: tuple[float, float] = (-0.1, 0.4)  # m

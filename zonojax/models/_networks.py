@@ -55,11 +55,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from zonojax._checks import shaped, static_int
+from zonojax.data import OBS_LEN
 from zonojax.zonotope import Zonotope
 
 N_ZONOTOPES = 7
 N_GENERATORS = 4
-OBS_LEN = 8  # observed past positions (0.4 s apart, the last is the current one)
 # the future a CVAE is trained on: the current position and the next 7, whose 7 step
 # midpoints the 7 zonotopes cover; ESN's neighbour points have the same length
 FUTURE_LEN = N_ZONOTOPES + 1

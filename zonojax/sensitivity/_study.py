@@ -27,6 +27,7 @@ import numpy as np
 
 from zonojax import mpc
 from zonojax._checks import finite_real, shaped, static_int
+from zonojax.data import DT
 
 DEFAULT_CONFIG = mpc.MPCConfig()  # the paper's defaults
 
@@ -43,7 +44,7 @@ def example_problem(ppn_params, esn_params, max_pedestrians: int = 4) -> mpc.MPC
     (6, 7) m; three pedestrians ahead (current positions (2.6, 5.5), (3.0, 3.6), (3.6, 7.0) m,
     walking at (-0.5, 0), (0, 0.4), (-0.3, -0.3) m/s, straight 8-step histories)."""
     cur = np.array([[2.6, 5.5], [3.0, 3.6], [3.6, 7.0]])
-    vel = np.array([[-0.5, 0.0], [0.0, 0.4], [-0.3, -0.3]]) * 0.4
+    vel = np.array([[-0.5, 0.0], [0.0, 0.4], [-0.3, -0.3]]) * DT
     hist = cur[:, None] + vel[:, None] * np.arange(-7, 1)[None, :, None]
     return mpc.make_problem([0.0, 5.0, 0.5, 0.0], [6.0, 7.0], hist, ppn_params, esn_params,
                             max_pedestrians=max_pedestrians)
@@ -214,7 +215,7 @@ def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,
             raise ValueError(f"{own}: {name} must be a non-empty 1-D sequence of coordinates, "
                              f"got shape {np.shape(grid)}")
     velocity = shaped(own, "velocity", velocity, (2,), batch=False)
-    vel = velocity.astype(problem.ped_history.dtype) * 0.4
+    vel = velocity.astype(problem.ped_history.dtype) * DT
     offsets = vel * jnp.arange(-7, 1, dtype=vel.dtype)[:, None]  # (8, 2)
     gx, gy = np.meshgrid(np.asarray(xs), np.asarray(ys))
     pts = jnp.asarray(np.stack([gx.ravel(), gy.ravel()], -1), problem.ped_history.dtype)

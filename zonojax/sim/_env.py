@@ -30,9 +30,8 @@ import jax
 import jax.numpy as jnp
 
 from zonojax._checks import finite_real, real_pair, shaped, static_int
+from zonojax.data import OBS_LEN
 from zonojax.lip import LIPParams
-
-OBS_LEN = 8
 
 
 @dataclasses.dataclass(frozen=True)

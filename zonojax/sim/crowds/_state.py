@@ -15,9 +15,8 @@ import numpy as np
 from flax import struct
 
 from zonojax._checks import finite_real, static_int
+from zonojax.data import DT, OBS_LEN
 
-DT = 0.4
-OBS_LEN = 8
 DEFAULT_SPEED = 1.34  # m/s, Helbing & Molnar (1995): mean desired walking speed
 
 

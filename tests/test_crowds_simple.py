@@ -343,8 +343,8 @@ def test_advance_and_step_argument_checks():
 
 
 @pytest.mark.parametrize("bad", ["foo", ("foo", int, None, False),
-                                 crowds.CrowdModel("foo", int, None, False),
-                                 crowds.CrowdModel("", int, len, False)])
+                                 crowds.CrowdModelType("foo", int, None, False),
+                                 crowds.CrowdModelType("", int, len, False)])
 def test_register_model_rejects_non_models(bad):
     with pytest.raises(TypeError, match="crowds.register_model"):
         crowds.register_model(bad)

@@ -18,7 +18,7 @@ Example::
 """
 
 from zonojax.sim.crowds._registry import (
-    CrowdModel,
+    CrowdModelType,
     default_params,
     get_model,
     model_names,
@@ -57,7 +57,7 @@ __all__ = [
     "DT",
     "OBS_LEN",
     "ConstantVelocityParams",
-    "CrowdModel",
+    "CrowdModelType",
     "CrowdState",
     "Discriminator",
     "Generator",

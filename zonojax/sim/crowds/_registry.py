@@ -8,8 +8,11 @@ from typing import Any, NamedTuple
 from zonojax.sim.crowds import _replay, _sgan, _simple
 
 
-class CrowdModel(NamedTuple):
-    """A crowd model: ``step(params, state, robot_history (8, 2), key) -> state``."""
+class CrowdModelType(NamedTuple):
+    """A kind of crowd model in the registry: its ``step(params, state, robot_history (8, 2),
+    key) -> state``, the type of its parameters and whether it reacts to the robot. (The
+    closed loop takes a :class:`zonojax.sim.evaluate.CrowdModel`: one of these with its
+    parameters.)"""
 
     name: str
     params_type: type
@@ -17,15 +20,15 @@ class CrowdModel(NamedTuple):
     reactive: bool
 
 
-_MODELS: dict[str, CrowdModel] = {}
+_MODELS: dict[str, CrowdModelType] = {}
 
 
-def register_model(model: CrowdModel) -> None:
-    """Add (or replace) ``model``, a :class:`CrowdModel` ``(name, params_type, step,
+def register_model(model: CrowdModelType) -> None:
+    """Add (or replace) ``model``, a :class:`CrowdModelType` ``(name, params_type, step,
     reactive)``, under ``model.name``."""
     owner = "crowds.register_model"
-    if not isinstance(model, CrowdModel):
-        raise TypeError(f"{owner}: model must be a CrowdModel(name, params_type, step, "
+    if not isinstance(model, CrowdModelType):
+        raise TypeError(f"{owner}: model must be a CrowdModelType(name, params_type, step, "
                         f"reactive), got {model!r}")
     if not isinstance(model.name, str) or not model.name:
         raise TypeError(f"{owner}: model.name must be a non-empty str, got {model.name!r}")
@@ -37,19 +40,19 @@ def register_model(model: CrowdModel) -> None:
     _MODELS[model.name] = model
 
 
-register_model(CrowdModel("constant_velocity", _simple.ConstantVelocityParams,
+register_model(CrowdModelType("constant_velocity", _simple.ConstantVelocityParams,
                           _simple.constant_velocity_step, False))
-register_model(CrowdModel("social_force", _simple.SocialForceParams,
+register_model(CrowdModelType("social_force", _simple.SocialForceParams,
                           _simple.social_force_step, True))
-register_model(CrowdModel("replay", _replay.ReplayParams, _replay.replay_step, False))
-register_model(CrowdModel("sgan", _sgan.SGANParams, _sgan.sgan_step, True))
+register_model(CrowdModelType("replay", _replay.ReplayParams, _replay.replay_step, False))
+register_model(CrowdModelType("sgan", _sgan.SGANParams, _sgan.sgan_step, True))
 
 
 def model_names() -> tuple[str, ...]:
     return tuple(_MODELS)
 
 
-def get_model(name: str) -> CrowdModel:
+def get_model(name: str) -> CrowdModelType:
     """The model called ``name`` (one of :func:`model_names`)."""
     try:
         return _MODELS[name]

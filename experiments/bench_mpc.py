@@ -35,6 +35,8 @@ import numpy as np
 from zonojax import mpc
 
 P_MAX = 30
+# statuses whose plan keeps every constraint (solved, capped, stalled short of the stationarity test)
+HOLDS = (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
 
 
 def networks():
@@ -107,7 +109,7 @@ def latency(args, pp, ep, cfg, out):
             vo, vi = float(sol.stats.max_violation), violation(rprob, cfg, r["u"])
             v_ours.append(vo)
             v_ip.append(vi)
-            ok_o = int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE)
+            ok_o = int(sol.status) in HOLDS
             ok_i = vi <= 1e-4
             n_ours_ok += ok_o
             n_ip_ok += ok_i
@@ -184,16 +186,16 @@ def agreement(args, pp, ep, cfg, out):
                       "ipopt_violation": vi})
         if (k + 1) % 20 == 0:
             print(f"agreement {k + 1}/{args.agreement}", flush=True)
-    both = [c for c in cases if c["ours_status"] in ("solved", "feasible")
-            and c["ipopt_violation"] <= 1e-4]
+    holds = {mpc.STATUS_NAMES[k] for k in HOLDS}
+    both = [c for c in cases if c["ours_status"] in holds and c["ipopt_violation"] <= 1e-4]
     gaps = [(c["ours_cost"] - c["ipopt_cost"]) / abs(c["ipopt_cost"]) for c in both]
     out["agreement"] = {
         "scenarios": len(cases), "both_feasible": len(both),
-        "ours_only_feasible": sum(c["ours_status"] in ("solved", "feasible")
+        "ours_only_feasible": sum(c["ours_status"] in holds
                                   and c["ipopt_violation"] > 1e-4 for c in cases),
-        "ipopt_only_feasible": sum(c["ours_status"] == "infeasible"
+        "ipopt_only_feasible": sum(c["ours_status"] not in holds
                                    and c["ipopt_violation"] <= 1e-4 for c in cases),
-        "neither_feasible": sum(c["ours_status"] == "infeasible"
+        "neither_feasible": sum(c["ours_status"] not in holds
                                 and c["ipopt_violation"] > 1e-4 for c in cases),
         "within_1pct_or_lower": int(sum(g <= 0.01 for g in gaps)),
         "cost_gap_median": float(np.median(gaps)) if gaps else None,
@@ -230,7 +232,7 @@ def throughput(args, pp, ep, cfg, out, sizes):
             st = np.asarray(sols.status)
             it = np.asarray(sols.stats.iterations)
             row = {"batch": b, "lanes": lanes, "first_call_s": comp, "median_s": t,
-                   "solves_per_s": b / t, "solved_or_feasible": int(np.sum(st <= 1)),
+                   "solves_per_s": b / t, "solved_or_feasible": int(np.sum(np.isin(st, HOLDS))),
                    "mean_iterations": float(it.mean()), "max_iterations": int(it.max()),
                    "nan": int(np.sum(~np.isfinite(np.asarray(sols.u))))}
             if ref is None:
@@ -251,7 +253,7 @@ def nan_check(args, pp, ep, cfg, out):
     rng = np.random.default_rng(args.seed + 3)
     chunk = min(args.chunk, args.nan_check)
     bad = counts = 0
-    status = np.zeros(4, int)
+    status = np.zeros(len(mpc.STATUS_NAMES), int)
     # "batch": solve_batch (its own second-pass queue); "vmap": jax.vmap of the single
     # solve, the path a user's own vmap takes (with --polish, the one-loop two-pass solve)
     vmapped = jax.jit(jax.vmap(lambda p: mpc.solve(p, cfg), in_axes=(mpc.problem_batch_axes(),)))
@@ -263,7 +265,7 @@ def nan_check(args, pp, ep, cfg, out):
         u = np.asarray(sols.u)
         bad += int(np.sum(~np.all(np.isfinite(u), axis=(1, 2))))
         counts += chunk
-        status += np.bincount(np.asarray(sols.status), minlength=4)[:4]
+        status += np.bincount(np.asarray(sols.status), minlength=len(status))
         print(f"nan-check {counts}/{args.nan_check}: non-finite plans {bad}", flush=True)
     out["nan_check"] = {"scenarios": counts, "non_finite_plans": bad, "via": args.nan_via,
                         "status_counts": dict(zip(mpc.STATUS_NAMES.values(), status.tolist()))}

@@ -193,3 +193,22 @@ def test_stack_problems_checks_its_inputs(nets):
         mpc.stack_problems([])
     with pytest.raises(ValueError, match="already batched"):
         mpc.stack_problems([mpc.stack_problems([a, a])])
+
+
+def test_stack_problems_matches_a_plain_stack(nets):
+    """Host-side stacking (distinct problems once, repeats gathered) gives what
+    ``jnp.stack`` of every field gives, dtypes included, and works on traced problems."""
+    pp, ep = nets
+    rng = np.random.default_rng(4)
+    base = [mpc.random_problem(rng, pp, ep, k, 3) for k in (0, 2, 3)]
+    probs = [base[i] for i in (2, 0, 0, 1, 2, 2, 1)]
+    out = mpc.stack_problems(probs)
+    for name in ("x0", "goal", "ped_history", "ped_mask", "ppn_latent", "esn_latent"):
+        ref = jnp.stack([getattr(p, name) for p in probs])
+        got = getattr(out, name)
+        assert got.dtype == ref.dtype and got.shape == ref.shape, name
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(ref), err_msg=name)
+    traced = jax.jit(lambda x0: mpc.stack_problems(
+        [base[0].replace(x0=x0)] + base[1:]).x0)
+    np.testing.assert_array_equal(np.asarray(traced(base[0].x0)), np.asarray(
+        jnp.stack([p.x0 for p in base])))

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from zonojax import models, mpc
-from zonojax.mpc import _solver as S
+from zonojax.mpc import _nlp as NLP
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
-from zonojax.mpc._reference import ReferenceSolver
-
 from mpc_checks import cheapest_feasible_nearby
+
+from zonojax.mpc._reference import ReferenceSolver
 
 P = 10  # pedestrian slots: as the 10-pedestrian scenarios below (one program for all)
 CFG = mpc.MPCConfig()
@@ -39,6 +39,14 @@ def test_reference_networks_match_jax(  ):
     np.testing.assert_allclose(g_ref["containment"], m.containment, atol=1e-4)
     live = np.isfinite(np.asarray(m.collision))
     np.testing.assert_allclose(g_ref["collision"][live], np.asarray(m.collision)[live], atol=1e-4)
+
+
+def test_reference_refuses_definition_1_rows():
+    """The reference builds the paper's rows only: a config with ``safety_distance`` is an
+    error, not a silently different NLP."""
+    pp, ep = mpc.demo_params()
+    with pytest.raises(ValueError, match="paper's pedestrian rows only"):
+        ReferenceSolver(pp, ep, 2, mpc.MPCConfig(safety_distance=0.5))
 
 
 def _zero_multipliers(prob):
@@ -109,7 +117,7 @@ def test_narrow_feasible_interval_solved_like_ipopt():
     hist = oldest[:, None, :] + step[:, None, :] * np.arange(8)[None, :, None]
     prob = mpc.make_problem(np.asarray(NARROW_X0), np.array([10.0, 10.0]), hist, pp, ep,
                             max_pedestrians=len(hist))
-    lo, hi = S._first_foot_box(CFG.lip, prob.x0[2], S._V_SLACK)
+    lo, hi = NLP.first_foot_box(CFG.lip, prob.x0[2], NLP.V_SLACK)
     feet = np.linspace(float(lo), float(hi), 4001)
 
     def worst(uf0):

@@ -10,6 +10,7 @@ import pytest
 
 from zonojax import mpc
 from zonojax import zonotope as zt
+from zonojax.mpc import _nlp as NLP
 from zonojax.mpc import _solver as S
 from zonojax.sim import crowds
 from zonojax.sim import env as E
@@ -81,7 +82,7 @@ def test_plans_keep_d_from_every_predicted_zonotope(nets):
             assert float(sol.stats.stationarity) <= CFG.tol_opt
         assert float(sol.stats.max_violation) <= CFG.tol_feas
         geo = mpc.plan_geometry(prob, CFG, sol.u[0, 0])
-        mask = np.asarray(S._context(prob, CFG).mask) > 0
+        mask = np.asarray(NLP.make_context(prob, CFG).mask) > 0
         for k in np.flatnonzero(mask):
             for q in range(CFG.horizon):
                 z = zt.Zonotope(geo.ped_center[k, q], geo.ped_gens[k, q])
@@ -103,6 +104,32 @@ def test_clearance_rows_are_zonotope_margins(nets):
     mask = np.asarray(prob.ped_mask)
     np.testing.assert_allclose(np.asarray(m.collision)[mask], np.asarray(want)[mask],
                                atol=1e-5)
+
+
+def test_speed_inflation_adds_each_pedestrians_speed(nets):
+    """``speed_inflation`` raises pedestrian k's rows by ``speed_inflation * v_k`` (``v_k``
+    its last observed displacement over 0.4 s, recomputed here), and a returned feasible
+    plan keeps that much more than d from the zonotopes (brute-force polygon distance)."""
+    pp, ep = nets
+    tau = 0.2
+    cfg = mpc.MPCConfig(safety_distance=D, speed_inflation=tau)
+    step = np.array([[-0.6, 0.0], [0.0, 0.1], [0.0, 0.0]])  # m per 0.4 s: 1.5, 0.25, 0 m/s
+    hist = _walking([[3.5, 1.2], [2.0, -1.5], [2.5, 2.0]], step)
+    prob = mpc.make_problem([0.0, 0.0, 0.6, 0.0], [8.0, 0.0], hist, pp, ep, max_pedestrians=P)
+    speed = np.linalg.norm(hist[:, -1] - hist[:, -2], axis=-1) / 0.4
+    u = jnp.tile(jnp.asarray([[0.1, 0.0]]), (4, 1))
+    extra = np.asarray(mpc.plan_margins(prob, cfg, u).collision)[:3] - np.asarray(
+        mpc.plan_margins(prob, CFG, u).collision)[:3]
+    np.testing.assert_allclose(extra, np.repeat(tau * speed[:, None], 4, axis=1), atol=1e-5)
+    sol = mpc.solve(prob, cfg)
+    assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED), mpc.STATUS_NAMES[
+        int(sol.status)]
+    geo = mpc.plan_geometry(prob, cfg, sol.u[0, 0])
+    for k in range(3):
+        for q in range(cfg.horizon):
+            z = zt.Zonotope(geo.ped_center[k, q], geo.ped_gens[k, q])
+            dist = _polygon_distance(z, np.asarray(sol.x[q + 1, :2], float))
+            assert dist >= D + tau * speed[k] - 1e-4, (k, q, dist)
 
 
 def _braking_clearance(prob):

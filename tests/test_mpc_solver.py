@@ -11,6 +11,9 @@ import pytest
 from zonojax import lip, mpc
 from zonojax import zonotope as zt
 from zonojax.models import esn_predict, ppn_predict
+from zonojax.mpc import _batch as B
+from zonojax.mpc import _first_foot as FF
+from zonojax.mpc import _nlp as NLP
 from zonojax.mpc import _solver as S
 
 # Pedestrian slots: the same as the fixed 10-pedestrian scenarios of test_mpc_reference.py
@@ -41,15 +44,15 @@ def test_rollout_matches_lip():
     for _ in range(5):
         x0 = jnp.asarray(rng.uniform([-1, -1, -0.1, -3], [1, 1, 1, 3]), jnp.float32)
         u = jnp.asarray(rng.uniform(p.u_lower, p.u_upper, (4, 2)), jnp.float32)
-        np.testing.assert_allclose(S.rollout(p, x0, u), lip.rollout(p, x0, u), atol=1e-5)
+        np.testing.assert_allclose(NLP.rollout(p, x0, u), lip.rollout(p, x0, u), atol=1e-5)
         np.testing.assert_allclose(mpc.first_displacement(p, x0, u[0, 0]),
-                                   S.rollout(p, x0, u)[1, :2] - x0[:2], atol=1e-6)
+                                   NLP.rollout(p, x0, u)[1, :2] - x0[:2], atol=1e-6)
 
 
 def test_network_outputs_match_public_predict(nets, problems):
     pp, ep = nets
     prob = problems[-1]
-    ctx = S._context(prob, mpc.MPCConfig(sensing_radius=None))
+    ctx = NLP.make_context(prob, mpc.MPCConfig(sensing_radius=None))
     dp = jnp.array([0.3, -0.1])
     from zonojax.mpc._nets import network_outputs
     out = network_outputs(pp, ep, ctx.prep, dp, prob.x0[:2], prob.esn_latent)
@@ -71,13 +74,13 @@ def test_facet_rows_agree_with_zonotope_margin():
     c = jnp.asarray(rng.normal(size=(200, 2)), jnp.float32)
     g = jnp.asarray(rng.normal(size=(200, 2, 6)) * 0.5, jnp.float32)
     p = jnp.asarray(rng.normal(size=(200, 2)) * 2, jnp.float32)
-    ours = jnp.max(S.facet_rows(c, g, p), -1)
+    ours = jnp.max(NLP.facet_rows(c, g, p), -1)
     ref = zt.margin(zt.Zonotope(c, g), p)
     assert np.all(np.sign(np.asarray(ours)) == np.sign(np.asarray(ref)))
     inside = np.asarray(ref) < 0  # inside: both are minus the distance to the boundary
     np.testing.assert_allclose(np.asarray(ours)[inside], np.asarray(ref)[inside], atol=1e-5)
     verts = zt.vertices(zt.Zonotope(c[:5], g[:5]))  # vertices lie on the boundary
-    on = jnp.max(S.facet_rows(c[:5, None], g[:5, None], verts), -1)
+    on = jnp.max(NLP.facet_rows(c[:5, None], g[:5, None], verts), -1)
     assert np.all(np.abs(np.asarray(on)) < 1e-4)
 
 
@@ -129,16 +132,16 @@ def test_kkt_residual_small_on_easy_problem(nets):
                             max_pedestrians=P)
     sol = mpc.solve(prob, CFG)
     assert int(sol.status) == mpc.SOLVED
-    ctx = S._context(prob, CFG)
+    ctx = NLP.make_context(prob, CFG)
     mult = sol.multipliers
     lam = jnp.concatenate([mult.velocity.reshape(-1), mult.containment.reshape(-1)])
 
     def lagrangian(w):
-        xs = S.rollout(CFG.lip, ctx.x0, w.reshape(4, 2))
-        geo = S._geometry(ctx, CFG, w[0])
-        g_vel, g_cont, _ = S._constraint_parts(ctx, CFG, xs, geo)
+        xs = NLP.rollout(CFG.lip, ctx.x0, w.reshape(4, 2))
+        geo = NLP.geometry(ctx, CFG, w[0])
+        g_vel, g_cont, _ = NLP.constraint_parts(ctx, CFG, xs, geo)
         g = jnp.concatenate([g_vel.reshape(-1), g_cont.reshape(-1)])
-        return S._cost(ctx, CFG, xs) + lam @ g, g
+        return NLP.terminal_cost(ctx, CFG, xs) + lam @ g, g
 
     w = sol.u.reshape(-1)
     lagrangian = jax.jit(lagrangian)
@@ -146,7 +149,7 @@ def test_kkt_residual_small_on_easy_problem(nets):
     lb, ub = jnp.tile(CFG.lip.u_lower, 4), jnp.tile(CFG.lip.u_upper, 4)
     pg = jnp.max(jnp.abs(w - jnp.clip(w - grad, lb, ub)))
     g = lagrangian(w)[1]
-    dcost = jax.jit(jax.grad(lambda w: S._cost(ctx, CFG, S.rollout(CFG.lip, ctx.x0,
+    dcost = jax.jit(jax.grad(lambda w: NLP.terminal_cost(ctx, CFG, NLP.rollout(CFG.lip, ctx.x0,
                                                                      w.reshape(4, 2)))))(w)
     assert float(pg) <= 1e-2 * (1.0 + float(jnp.max(jnp.abs(dcost))))
     assert float(jnp.max(jnp.abs(lam * g))) <= 1e-3  # complementarity
@@ -249,7 +252,7 @@ def test_unavoidable_collision_returns_least_violating_first_step(nets):
     assert int(sol.status) == mpc.INFEASIBLE
     assert int(sol.stats.iterations) < CFG.max_iter
 
-    lo, hi = S._first_foot_box(CFG.lip, prob.x0[2], S._V_SLACK)
+    lo, hi = NLP.first_foot_box(CFG.lip, prob.x0[2], NLP.V_SLACK)
     feet = jnp.linspace(lo, hi, 2001)
 
     @jax.jit
@@ -284,7 +287,7 @@ def test_far_goal_not_accepted_at_the_cold_start():
     prob = mpc.make_problem([0.49, 1.56, 0.05, 1.34], [10.0, 10.0], np.zeros((0, 8, 2)), pp, ep,
                             max_pedestrians=P)
     sol = mpc.solve(prob, CFG)
-    cold = S._cold_start(S._context(prob, CFG), CFG)
+    cold = NLP.cold_start(NLP.make_context(prob, CFG), CFG)
     cold_cost = float(mpc.plan_cost(prob, CFG, cold))
     cost = float(sol.stats.cost)
     assert int(sol.status) in (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
@@ -344,19 +347,19 @@ def test_work_queue_matches_vmap(nets, mode):
         np.testing.assert_array_equal(its[same], np.asarray(ref.stats.iterations)[same])
         assert np.all(its[~active] == 0) and np.all(np.asarray(ref.stats.iterations) > 0)
         for i, prob in enumerate(probs):
-            np.testing.assert_allclose(got.x[i], S.rollout(cfg.lip, prob.x0, got.u[i]),
+            np.testing.assert_allclose(got.x[i], NLP.rollout(cfg.lip, prob.x0, got.u[i]),
                                        atol=1e-9)
         assert np.all(np.isfinite(u))
         if mode == "warm":
             with pytest.raises(ValueError, match="active"):
                 mpc.solve_batch(batch, cfg, warm, lanes=4, active=jnp.asarray(active[:-1]))
         if mode == "two_starts":  # other crowds, same shapes: no recompilation
-            before = S._solve_batch_jit._cache_size()
+            before = B._solve_batch_jit._cache_size()
             other = mpc.stack_problems([mpc.random_problem(rng, pp, ep, 3, p_max,
                                                            goal=(8.0, 2.0), dtype=jnp.float64)
                                         for _ in range(17)])
             assert np.all(np.isfinite(np.asarray(mpc.solve_batch(other, cfg, lanes=4).u)))
-            assert S._solve_batch_jit._cache_size() == before
+            assert B._solve_batch_jit._cache_size() == before
 
 
 def test_work_queue_rejects_bad_lanes(nets):
@@ -379,7 +382,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     pp, ep = nets
     cfg = mpc.MPCConfig(grid_points=2)
     prob = mpc.random_problem(np.random.default_rng(151), pp, ep, 5, P, goal=(10.0, 5.0))
-    lo, hi = S._first_foot_box(cfg.lip, prob.x0[2], S._V_SLACK)
+    lo, hi = NLP.first_foot_box(cfg.lip, prob.x0[2], NLP.V_SLACK)
     feet = np.linspace(float(lo), float(hi), 401)
 
     @jax.jit
@@ -398,9 +401,9 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     assert _check_plan(prob, sol) <= 1e-4
 
     two = dataclasses.replace(cfg, cold_starts=2)
-    ctx = S._context(prob, two)
-    lb, ub = S._input_bounds(ctx, two)
-    firsts = np.asarray(S._start_feet(ctx, two, None, 2, lb, ub))
+    ctx = NLP.make_context(prob, two)
+    lb, ub = NLP.input_bounds(ctx, two)
+    firsts = np.asarray(FF.start_feet(ctx, two, None, 2, lb, ub))
     v_firsts = np.asarray(jax.vmap(worst)(jnp.asarray(firsts, prob.x0.dtype)))
     assert v_firsts[0] <= 0.0 < v_firsts[1], v_firsts  # start 0 inside, start 1 not
     sol2 = mpc.solve(prob, two)

@@ -1,5 +1,18 @@
 """ESN-MPC: the paper's zonotope-constrained footstep planner, solved in JAX (DESIGN §6)."""
 
+from zonojax.mpc._batch import solve_batch
+from zonojax.mpc._derivatives import plan_jacobian, plan_jvp
+from zonojax.mpc._implicit import solve_implicit
+from zonojax.mpc._nlp import (
+    Geometry,
+    Margins,
+    clearance,
+    first_displacement,
+    plan_cost,
+    plan_geometry,
+    plan_margins,
+    rollout,
+)
 from zonojax.mpc._problem import (
     BRAKE,
     FEASIBLE,
@@ -19,21 +32,8 @@ from zonojax.mpc._problem import (
     shift_warm_start,
     zero_multipliers,
 )
-from zonojax.mpc._derivatives import plan_jacobian, plan_jvp
-from zonojax.mpc._implicit import solve_implicit
 from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
-from zonojax.mpc._solver import (
-    Geometry,
-    Margins,
-    clearance,
-    first_displacement,
-    plan_cost,
-    plan_geometry,
-    plan_margins,
-    rollout,
-    solve,
-    solve_batch,
-)
+from zonojax.mpc._solver import solve
 
 __all__ = [
     "BRAKE",

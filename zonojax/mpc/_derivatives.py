@@ -9,15 +9,15 @@ import jax
 import jax.numpy as jnp
 
 from zonojax._checks import static_bool
-from zonojax.mpc._implicit import _solve_implicit_impl
+from zonojax.mpc._implicit import solve_implicit_impl
 from zonojax.mpc._problem import MPCConfig, MPCProblem, WarmStart
-from zonojax.mpc._solver import _solve_impl
+from zonojax.mpc._solver import solve_impl
 
 _JACOBIAN_FIELDS = ("goal", "x0", "ped_history", "ppn_latent", "esn_latent")
 
 
 def _plan_solver(implicit: bool):
-    return _solve_implicit_impl if implicit else _solve_impl
+    return solve_implicit_impl if implicit else solve_impl
 
 
 @partial(jax.jit, static_argnames=("config", "wrt", "implicit"))

@@ -41,6 +41,15 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from zonojax.mpc._nlp import (
+    constraint_parts,
+    flat_rows,
+    geometry,
+    make_context,
+    precise,
+    rollout,
+    terminal_cost,
+)
 from zonojax.mpc._problem import (
     FEASIBLE,
     SOLVED,
@@ -50,16 +59,7 @@ from zonojax.mpc._problem import (
     Solution,
     WarmStart,
 )
-from zonojax.mpc._solver import (
-    _constraint_parts,
-    _context,
-    _cost,
-    _flat,
-    _geometry,
-    _solve_impl,
-    precise,
-    rollout,
-)
+from zonojax.mpc._solver import solve_impl
 from zonojax.zonotope import Zonotope
 
 # A row is active where its multiplier is positive or it is within this of zero (m or
@@ -75,11 +75,11 @@ def _lagrangian_parts(problem: MPCProblem, config: MPCConfig, w):
     """``(objective, g (m,))`` of the plan ``w (2N,)``: the cost (plus the soft pedestrian
     penalty if ``ped_penalty`` is set) and every constraint row, exact (no smoothing)."""
     n = config.horizon
-    ctx = _context(problem, config)
+    ctx = make_context(problem, config)
     xs = rollout(config.lip, ctx.x0, w.reshape(n, 2))
-    geo = _geometry(ctx, config, w[0])
-    g = _flat(_constraint_parts(ctx, config, xs, geo), ctx.mask)
-    f = _cost(ctx, config, xs)
+    geo = geometry(ctx, config, w[0])
+    g = flat_rows(constraint_parts(ctx, config, xs, geo), ctx.mask)
+    f = terminal_cost(ctx, config, xs)
     if config.ped_penalty is not None:
         n_local = 2 * n + n * config.n_rows_ego
         f = f + config.ped_penalty * jnp.sum(jnp.maximum(g[n_local:], 0.0) ** 2)
@@ -158,24 +158,24 @@ def _equilibrated_solve(a, b, sweeps: int = 4):
 
 
 @precise
-def _solve_implicit_impl(problem: MPCProblem, config: MPCConfig, warm_start):
+def solve_implicit_impl(problem: MPCProblem, config: MPCConfig, warm_start):
     held = jax.lax.stop_gradient(problem)
     if warm_start is not None:
         warm_start = jax.lax.stop_gradient(warm_start)
-    sol = _solve_impl(held, config, warm_start)
+    sol = solve_impl(held, config, warm_start)
     n = config.horizon
     w = _kkt_point(config, problem, sol.u.reshape(-1), _flat_multipliers(sol), sol.status)
     u = w.reshape(n, 2)
     # what depends on the plan, recomputed from it so that it carries the derivative (the
     # same values _finish computed)
-    ctx = _context(problem, config)
+    ctx = make_context(problem, config)
     xs = rollout(config.lip, ctx.x0, u)
-    geo = _geometry(ctx, config, u[0, 0])
+    geo = geometry(ctx, config, u[0, 0])
     return sol.replace(u=u, x=xs, ego_zonotopes=Zonotope(geo.ego_center, geo.ego_gens),
                        ped_zonotopes=Zonotope(geo.ped_center, geo.ped_gens))
 
 
-_solve_implicit_jit = jax.jit(_solve_implicit_impl, static_argnames=("config",))
+_solve_implicit_jit = jax.jit(solve_implicit_impl, static_argnames=("config",))
 
 
 def solve_implicit(problem: MPCProblem, config: MPCConfig = MPCConfig(),

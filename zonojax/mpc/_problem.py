@@ -65,6 +65,11 @@ class MPCConfig:
         ``d + prediction_inflation`` from the network's zonotope: a calibrated margin for
         where the pedestrians really go (``zonojax navigate`` uses the measured 95th
         percentile of how far outside PPN's first zonotope they step, docs/loop.md).
+      speed_inflation: with ``safety_distance``, pedestrian ``k``'s rows need a further
+        ``speed_inflation * v_k`` (s times m/s), ``v_k`` its last observed speed (its
+        last 0.4 s displacement over 0.4 s): the way a pedestrian covers in that time, so a
+        fast walker, whose next steps the predictions miss by more, is given more room
+        (0 = the same clearance for every pedestrian; docs/loop.md has the measured effect).
       clearance_growth: with ``safety_distance``, step ``q + 1`` needs a further
         ``clearance_growth * q`` (m per step; 0 = the same clearance at every step). Tightening the
         later steps leaves the next solve room: the plan's second position, which becomes
@@ -139,6 +144,7 @@ class MPCConfig:
     safety_distance: float | None = None
     prediction_inflation: float = 0.0
     clearance_growth: float = 0.0
+    speed_inflation: float = 0.0
     recovery_horizon: int = 0
     ped_penalty: float | None = None
     zonotope_index: int = 0
@@ -193,6 +199,7 @@ class MPCConfig:
         real("safety_distance", 0.0, optional=True)  # None: the paper's rows
         real("clearance_growth", 0.0)
         real("prediction_inflation", 0.0)
+        real("speed_inflation", 0.0)
         real("ped_penalty", 0.0, strict=True, optional=True)  # None: hard constraints
         for name in ("tol_feas", "tol_opt", "rho0"):
             real(name, 0.0, strict=True)

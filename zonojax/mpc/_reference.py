@@ -3,7 +3,7 @@
 Optional: needs the ``[reference]`` extra (``pip install zonojax[reference]``, i.e.
 ``casadi``); import this module only when you need it (``zonojax.mpc`` does not).
 
-The NLP is the one :func:`zonojax.mpc.solve` solves (see ``_solver.py``), built from the
+The NLP is the one :func:`zonojax.mpc.solve` solves (``_nlp.py``), built from the
 same network parameters: the PPN and ESN are written as CasADi expressions (dense layers
 and ``fmax(0, .)``) of the decision variables, the containment constraint as both signed
 rows of every facet pair (the same set, smooth), the pedestrian constraint as the exact
@@ -106,9 +106,14 @@ class ReferenceSolver:
                  ipopt_options: dict | None = None):
         from zonojax.mpc._problem import MPCConfig
 
+        cfg = config or MPCConfig()
+        if cfg.safety_distance is not None:
+            raise ValueError("ReferenceSolver builds the paper's pedestrian rows only; got "
+                             f"MPCConfig(safety_distance={cfg.safety_distance!r}): compare "
+                             "with safety_distance=None")
         ca = _casadi()
         self.ca = ca
-        self.config = cfg = config or MPCConfig()
+        self.config = cfg
         self.n_peds = n_peds
         pp = _np_tree(ppn_params["params"])
         ep = _np_tree(esn_params["params"])
@@ -224,11 +229,11 @@ class ReferenceSolver:
 
         ``u0``: initial guess ``(N, 2)`` (default: the same cold start as ``solve``).
         """
-        from zonojax.mpc._solver import _cold_start, _context
+        from zonojax.mpc._nlp import cold_start, make_context
 
         n = self.config.horizon
         if u0 is None:
-            u0 = np.asarray(_cold_start(_context(problem, self.config), self.config))
+            u0 = np.asarray(cold_start(make_context(problem, self.config), self.config))
         x_init = np.clip(np.asarray(u0, float).reshape(-1), self.lbx, self.ubx)
         p = self.parameters(problem)
         t0 = time.perf_counter()

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from zonojax.data import DT
 from zonojax.models import N_ZONOTOPES, init_esn, init_ppn
 from zonojax.mpc._problem import MPCProblem, make_problem
 
@@ -103,7 +104,7 @@ def random_problem(rng: np.random.Generator, ppn_params, esn_params, n_peds: int
     cur = x0[:2] + np.stack([r * np.cos(ang), r * np.sin(ang)], -1)
     speed = rng.uniform(0, 1.5, n_peds)
     hd = rng.uniform(-np.pi, np.pi, n_peds)
-    vel = np.stack([speed * np.cos(hd), speed * np.sin(hd)], -1) * 0.4
+    vel = np.stack([speed * np.cos(hd), speed * np.sin(hd)], -1) * DT
     if edge_cases:
         kind = rng.integers(0, 8)
         if kind == 0 and n_peds:
@@ -139,6 +140,25 @@ def stack_problems(problems) -> MPCProblem:
             raise ValueError(f"stack_problems: problem {i} has max_pedestrians="
                              f"{p.max_pedestrians}, problem 0 has {first.max_pedestrians}; "
                              "build them with the same max_pedestrians")
-    stk = lambda name: jnp.stack([getattr(p, name) for p in problems])
+    # each distinct problem once (a batch that repeats problems, as benchmarks do, is a
+    # gather of the distinct ones), stacked on the host and sent in one transfer: a
+    # jnp.stack over B operands compiles a B-operand concatenate, whose cost grows faster
+    # than B (13 s for 1 024 problems)
+    slot, distinct = {}, []
+    for p in problems:
+        if id(p) not in slot:
+            slot[id(p)] = len(distinct)
+            distinct.append(p)
+    index = np.fromiter((slot[id(p)] for p in problems), np.int32, len(problems))
+    repeated = len(distinct) < len(problems)
+
+    def stk(name):
+        leaves = [getattr(p, name) for p in distinct]
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            out = jnp.stack(leaves)
+            return out[jnp.asarray(index)] if repeated else out
+        out = np.stack([np.asarray(x) for x in jax.device_get(leaves)])
+        return jnp.asarray(out[index] if repeated else out)
+
     return MPCProblem(stk("x0"), stk("goal"), stk("ped_history"), stk("ped_mask"),
                       first.ppn_params, first.esn_params, stk("ppn_latent"), stk("esn_latent"))

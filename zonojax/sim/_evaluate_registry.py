@@ -13,6 +13,9 @@ PREDICTION_INFLATION = 0.1
 # steps (0.4 s each) over which a recovery plan is scored (MPCConfig.recovery_horizon):
 # docs/loop.md
 RECOVERY_HORIZON = 10
+# s: pedestrian k's rows need a further SPEED_INFLATION * (its observed speed)
+# (MPCConfig.speed_inflation): docs/loop.md
+SPEED_INFLATION = 0.15
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
@@ -20,7 +23,8 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
                  lanes: int | None = None, safety_distance: float | None = 0.5,
                  clearance_growth: float = CLEARANCE_GROWTH,
                  prediction_inflation: float = PREDICTION_INFLATION,
-                 recovery_horizon: int = RECOVERY_HORIZON):
+                 recovery_horizon: int = RECOVERY_HORIZON,
+                 speed_inflation: float = SPEED_INFLATION):
     """A planner by name. ``safety_distance`` / ``ped_penalty`` / ``safety_margin`` go to
     ESN-MPC's :class:`zonojax.mpc.MPCConfig`: by default the pedestrian rows keep
     Definition 1's ``d = 0.5`` m between the planned positions and the predicted zonotopes,
@@ -40,7 +44,7 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
         cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
-                             prediction_inflation, recovery_horizon)
+                             prediction_inflation, recovery_horizon, speed_inflation)
         coupled = name == "esn_mpc"
         return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
                          lanes=lanes if coupled else None)
@@ -51,10 +55,11 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                    safety_distance: float | None = 0.5,
                    clearance_growth: float = CLEARANCE_GROWTH,
                    prediction_inflation: float = PREDICTION_INFLATION,
-                   recovery_horizon: int = RECOVERY_HORIZON):
+                   recovery_horizon: int = RECOVERY_HORIZON,
+                   speed_inflation: float = SPEED_INFLATION):
     """The :class:`zonojax.mpc.MPCConfig` of :func:`make_planner`'s ESN-MPC planners
-    (``clearance_growth``, ``prediction_inflation`` and ``recovery_horizon`` only with a
-    ``safety_distance``)."""
+    (``clearance_growth``, ``prediction_inflation``, ``recovery_horizon`` and
+    ``speed_inflation`` only with a ``safety_distance``)."""
     from zonojax import mpc
 
     keeps = safety_distance is not None
@@ -62,7 +67,8 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                          safety_distance=safety_distance,
                          clearance_growth=clearance_growth if keeps else 0.0,
                          prediction_inflation=prediction_inflation if keeps else 0.0,
-                         recovery_horizon=recovery_horizon if keeps else 0)
+                         recovery_horizon=recovery_horizon if keeps else 0,
+                         speed_inflation=speed_inflation if keeps else 0.0)
 
 
 def make_crowd(name: str, holdout: str = "univ"):

@@ -1,0 +1,198 @@
+"""The recovery plan (status ``RECOVERY``): when no plan keeps ``MPCConfig.safety_distance``,
+the candidate that loses the least predicted clearance over ``recovery_horizon`` steps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from zonojax import lip as lipmod
+from zonojax.mpc._nlp import (
+    Context,
+    Geometry,
+    clearance,
+    geometry,
+    rollout,
+    speed_margins,
+    steady_foot,
+    terminal_cost,
+)
+from zonojax.mpc._problem import (
+    MPCConfig,
+)
+
+# recovery candidates: target speeds (m/s; None = the current one, -1 = the slowest allowed,
+# backing away), turn rates as fractions of the heading-change bound
+_RECOVERY_SPEEDS = (-1.0, 0.0, None, 0.5, 1.0)
+
+
+_RECOVERY_TURNS = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+_RECOVERY_MAX_TURN = math.pi / 2  # a candidate stops turning once it has turned this far
+
+
+_RECOVERY_V_TOL = 1e-3  # m/s
+
+
+_RECOVERY_TURN_FIRST_SPEEDS = (0.5, 1.0)  # m/s, walked after turning on the spot
+
+
+# m: a recovery's next step counts as keeping d where it keeps d less this from the
+# predictions (a conservative slab distance): a strict d lets a robot that passes a standing
+# pedestrian a few mm too close pause forever (each plan "pause, then walk")
+_RECOVERY_FIRST_SLACK = 0.05
+
+
+def _speed_plan(lip: lipmod.LIPParams, v0, targets):
+    """Foot placements ``(len(targets),)``: at each step the one that brings the velocity
+    closest to that step's target speed the box allows."""
+    wt = lip.omega * lip.step_time
+    c, k = math.cosh(wt), lip.omega * math.sinh(wt)
+    v, out = v0, []
+    for v_target in targets:
+        uf = jnp.clip((c * v - v_target) / k, *lip.u_f_bounds)
+        out.append(uf)
+        v = c * v - k * uf
+    return jnp.stack(out)
+
+
+def _recovery_steps(config: MPCConfig) -> int:
+    """Steps the recovery candidates are scored over (``M >= N``)."""
+    return max(config.recovery_horizon, config.horizon)
+
+
+def recovery_candidates(ctx: Context, config: MPCConfig, u_best):
+    """Plans ``(S, T, M, 2)`` tried when no plan keeps the safety distance, over the
+    recovery horizon ``M = max(recovery_horizon, horizon)`` (the first ``N`` steps are the
+    plan); each row ``s`` shares its first foot placement, so its pedestrian predictions.
+
+    * Walk on: for each target speed (back away at the lowest speed allowed, stop, keep
+      the current speed, 0.5 m/s, 1 m/s, each clipped to the velocity bounds and reached
+      as fast as the foot box allows) a turn at each rate in ``_RECOVERY_TURNS`` (``T``)
+      until the heading has changed by 90 degrees.
+    * Turn first: brake while turning on the spot at the full rate, left or right, until
+      the heading has changed by 45 or 90 degrees (or pause one step, straight), then walk
+      straight at 0.5 or 1 m/s (the way past a pedestrian the robot stands beside).
+    * ``u_best`` (the solver's least-violating plan, repeated ``T`` times; beyond step
+      ``N`` it holds its last speed and heading).
+    """
+    lip, n, m = config.lip, config.horizon, _recovery_steps(config)
+    v0 = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
+    rate = lip.u_dtheta_bounds[1]
+    lo_v, hi_v = lip.v_bounds
+
+    def target(f):
+        if f is None:
+            return v0
+        return lo_v if f < 0 else min(max(f, lo_v), hi_v)
+
+    def row(feet_of, turn_of):  # (T, M, 2)
+        return jnp.stack([jnp.stack([feet_of(f), jnp.asarray(turn_of(f), v0.dtype)], axis=-1)
+                          for f in _RECOVERY_TURNS])
+
+    def walk_turn(f):
+        k = m if f == 0 else min(m, max(1, int(_RECOVERY_MAX_TURN / (abs(f) * rate) + 1e-9)))
+        return np.where(np.arange(m) < k, f * rate, 0.0)
+
+    def spot_steps(f):  # steps turned on the spot: 90 degrees (f = +-1), 45 (+-0.5), pause
+        return 1 if f == 0 else max(1, round(abs(f) * _RECOVERY_MAX_TURN / rate))
+
+    rows = [row(lambda f, sp=sp: _speed_plan(lip, v0, [target(sp)] * m), walk_turn)
+            for sp in _RECOVERY_SPEEDS]
+    for sp in _RECOVERY_TURN_FIRST_SPEEDS:
+        rows.append(row(
+            lambda f, sp=sp: _speed_plan(lip, v0, [0.0] * min(m, spot_steps(f))
+                                         + [target(sp)] * (m - min(m, spot_steps(f)))),
+            lambda f: np.where(np.arange(m) < spot_steps(f), np.sign(f) * rate, 0.0)))
+    plans = jnp.clip(jnp.stack(rows), lip.u_lower, lip.u_upper)
+    u_best = u_best.astype(plans.dtype)
+    if m > n:  # hold the plan's last speed and heading
+        v_n = rollout(lip, ctx.x0, u_best)[-1, 2]
+        hold = jnp.stack([jnp.clip(steady_foot(lip, v_n), *lip.u_f_bounds),
+                          jnp.zeros_like(v_n)])
+        u_best = jnp.concatenate([u_best, jnp.broadcast_to(hold, (m - n, 2))], axis=0)
+    best = jnp.broadcast_to(u_best, (1, len(_RECOVERY_TURNS), m, 2))
+    return jnp.concatenate([plans, best], axis=0)
+
+
+def _extended(geo: Geometry, m: int) -> Geometry:
+    """``geo``'s pedestrian zonotopes over ``m >= N`` steps: beyond the last predicted step
+    each moves on at its last predicted step's velocity, generators unchanged (a constant
+    velocity extrapolation of the prediction)."""
+    n = geo.ped_center.shape[1]
+    if m == n:
+        return geo
+    c = geo.ped_center
+    vel = c[:, -1] - c[:, -2] if n >= 2 else jnp.zeros_like(c[:, -1])
+    ahead = jnp.arange(1, m - n + 1, dtype=c.dtype)
+    more = c[:, -1:, :] + ahead[None, :, None] * vel[:, None, :]
+    gens = jnp.concatenate([geo.ped_gens, jnp.broadcast_to(
+        geo.ped_gens[:, -1:], (c.shape[0], m - n) + geo.ped_gens.shape[2:])], axis=1)
+    return geo._replace(ped_center=jnp.concatenate([c, more], axis=1), ped_gens=gens)
+
+
+def recovery_plan(ctx: Context, config: MPCConfig, u_best):
+    """The recovery plan ``(N, 2)``: the first ``N`` steps of the
+    :func:`recovery_candidates` plan (``M`` steps, ``M = max(recovery_horizon, horizon)``)
+    that keeps the velocity bounds and loses the least clearance, scored against the
+    predicted zonotopes and, beyond step ``N``, their constant-velocity extrapolation.
+
+    Each step ``q`` must keep ``need_q = safety_distance + prediction_inflation +
+    clearance_growth * min(q, N - 1) + speed_inflation * v_k`` from pedestrian ``k`` (``v_k``
+    its observed speed), or, for a robot already closer than that, the clearance it has
+    now (at least ``safety_distance``): a robot beside a standing pedestrian may walk on
+    past it. The next step (the one that will be
+    taken) must keep ``safety_distance - 0.05`` m: the inflation may be spent there, and the
+    slack stops a robot a few mm too close from pausing forever. Keys, lexicographic, each
+    clipped at 0 where met (so among candidates that keep every row the cheapest wins,
+    i.e. progress): the next step's smallest spare clearance, then the smallest over the
+    later steps, then the total shortfall over every step and pedestrian, then the lowest
+    cost of the whole ``M``-step rollout."""
+    plans = recovery_candidates(ctx, config, u_best)  # (S, T, M, 2)
+    n, m = config.horizon, _recovery_steps(config)
+    live = ctx.mask[:, None] > 0
+    lip = config.lip
+    steps = jnp.minimum(jnp.arange(m), n - 1).astype(plans.dtype)
+    need = (config.safety_distance + config.prediction_inflation
+            + config.clearance_growth * steps) + speed_margins(ctx, config)  # (P, M)
+
+    def score(geo, u):
+        xs = rollout(lip, ctx.x0, u)
+        # what each step must keep: the next one d itself from the predictions (the
+        # inflation may be spent), the later ones what the rows need or, for a robot
+        # already inside that, the clearance it has (at least d): walking on at it ties
+        # with backing off and the cheaper one, progress, wins (measured against the full
+        # need, a robot beside a standing pedestrian never moves again)
+        first_step = geo._replace(ped_center=geo.ped_center[:, :1],
+                                  ped_gens=geo.ped_gens[:, :1])
+        now = clearance(first_step, ctx.x0[None, :2])  # (P, 1)
+        keep = jnp.minimum(need, jnp.maximum(now, config.safety_distance))
+        keep = keep.at[:, 0].set(config.safety_distance - _RECOVERY_FIRST_SLACK)
+        spare = jnp.where(live, clearance(geo, xs[1:, :2]) - keep, jnp.inf)  # (P, M)
+        shortfall = jnp.sum(jnp.minimum(spare, 0.0))
+        # the closed-form rollout's roundoff over M steps reaches ~1e-4 m/s in float32:
+        # a speed held at a bound is within it
+        v, tol = xs[1:, 2], max(config.tol_feas, _RECOVERY_V_TOL)
+        v_ok = jnp.all((v <= lip.v_bounds[1] + tol) & (v >= lip.v_bounds[0] - tol))
+        first = jnp.where(v_ok, jnp.min(spare[:, 0], initial=jnp.inf), -jnp.inf)
+        worst = jnp.where(v_ok, jnp.min(spare[:, 1:], initial=jnp.inf), -jnp.inf)
+        return first, worst, shortfall, terminal_cost(ctx, config, xs)
+
+    geos = jax.vmap(lambda u: _extended(geometry(ctx, config, u[0, 0, 0]), m))(plans)
+    first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
+        lambda g, us: jax.vmap(lambda u: score(g, u))(us))(geos, plans))
+    # candidates that keep a row set (the iterations may have failed on the others, the
+    # ESN containment, say) count as equal there: among plans that keep every pedestrian
+    # row the cheapest wins, i.e. progress
+    tie = jnp.ones_like(worst, bool)
+    for key in (first, worst, short):
+        key = jnp.where(key >= -config.tol_feas, 0.0, key)
+        key = jnp.where(tie, key, -jnp.inf)
+        tie = tie & (key >= jnp.max(key) - 1e-6)
+    k = jnp.argmin(jnp.where(tie & jnp.isfinite(cost), cost, jnp.inf))
+    return plans.reshape(-1, m, 2)[k, :n]

@@ -13,11 +13,10 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
-import time
 
 import jax
 import jax.numpy as jnp
+from _timing import first_and_median
 
 from zonojax.sim import crowds
 
@@ -43,17 +42,10 @@ def bench_one(params, n_agents, n_scenes, steps, reps):
         return jax.lax.scan(body, s, jax.random.split(k, steps))[0]
 
     f = jax.jit(jax.vmap(roll))
-    t0 = time.perf_counter()
-    out = f(state, robot, keys)
-    jax.block_until_ready(out)
-    compile_s = time.perf_counter() - t0
-    times = []
-    for i in range(reps):
-        t0 = time.perf_counter()
-        out = f(out, robot, jax.random.split(jax.random.key(i + 1), n_scenes))
-        jax.block_until_ready(out)
-        times.append(time.perf_counter() - t0)
-    med = statistics.median(times)
+    out, compile_s, med, _ = first_and_median(
+        f, (state, robot, keys), reps,
+        next_args=lambda i, prev: (prev, robot, jax.random.split(jax.random.key(i + 1),
+                                                                 n_scenes)))
     return {"compile_s": compile_s, "median_s": med,
             "steps_per_s": n_scenes * steps / med,
             "finite": bool(jnp.isfinite(out.history).all())}

@@ -16,21 +16,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import time
 
 import numpy as np
+from _timing import first_and_median
 
 
 def median_time(fn, repeats):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+    """Warm median (s) of ``fn()`` after one untimed call."""
+    return first_and_median(fn, (), repeats)[2]
 
 
 def main(argv=None):

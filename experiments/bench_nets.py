@@ -12,11 +12,11 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import first_and_median
 
 from zonojax.models import (
     LATENT_DIM,
@@ -31,15 +31,8 @@ HOLDOUTS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
 def _time(fn, args, repeats):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    compile_s = time.perf_counter() - t0
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return compile_s, float(np.median(ts))
+    _, compile_s, median_s, _ = first_and_median(fn, args, repeats)
+    return compile_s, median_s
 
 
 def main(argv=None):

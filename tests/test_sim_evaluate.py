@@ -302,6 +302,8 @@ def test_navigate_cli_bad_input():
     assert main(["navigate", "--ped-penalty", "0"]) == 2
     assert main(["navigate", "--ped-penalty", "10", "--hard-constraints"]) == 2
     assert main(["navigate", "--safety-distance", "-1"]) == 2
+    assert main(["navigate", "--speed-inflation", "-0.1"]) == 2
+    assert main(["navigate", "--speed-inflation", "nan"]) == 2
 
 
 @pytest.mark.slow

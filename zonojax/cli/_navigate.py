@@ -12,6 +12,7 @@ the paper's set-against-set rows softened by the authors' penalty of 100.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import sys
@@ -59,6 +60,10 @@ def register(sub) -> None:
     p.add_argument("--safety-margin", type=float, default=0.0,
                    help="ESN-MPC with --paper-constraints: required margin (m) of a "
                         "pedestrian centre outside the Minkowski sum")
+    p.add_argument("--speed-inflation", type=float, default=None,
+                   help="ESN-MPC keeping d: each pedestrian needs a further this many seconds "
+                        "of its observed walk (MPCConfig.speed_inflation; default "
+                        "zonojax.sim.evaluate.SPEED_INFLATION, docs/loop.md)")
     p.add_argument("--safety-distance", type=float, default=0.5,
                    help="d (m): a collision is a centre distance below it, and ESN-MPC keeps "
                         "it from the predicted zonotopes (unless --paper-constraints)")
@@ -151,6 +156,12 @@ def run(args) -> int:
         raise ValueError("--ped-penalty must be > 0 (or use --hard-constraints)")
     if not args.safety_distance >= 0:
         raise ValueError("--safety-distance must be >= 0")
+    if args.speed_inflation is None:
+        from zonojax.sim.evaluate import SPEED_INFLATION
+
+        args.speed_inflation = SPEED_INFLATION
+    if not (math.isfinite(args.speed_inflation) and args.speed_inflation >= 0):
+        raise ValueError("--speed-inflation must be a finite number >= 0 (seconds)")
     # the distance the ESN-MPC planner keeps (None: the paper's rows)
     args.plan_distance = None if args.paper_constraints else args.safety_distance
     if args.replay is not None:
@@ -177,7 +188,8 @@ def run(args) -> int:
         crowd = make_crowd(crowd_name, args.holdout)
         for pl_name in planners:
             planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
-                                   args.safety_margin, lanes, args.plan_distance)
+                                   args.safety_margin, lanes, args.plan_distance,
+                                   speed_inflation=args.speed_inflation)
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -234,7 +246,7 @@ def run(args) -> int:
                                                      "steps", "holdout", "capacity",
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin", "paper_constraints",
-                                                     "plan_distance")},
+                                                     "plan_distance", "speed_inflation")},
            "planners": planners, "machine": _machine(), "total_s": total}
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
@@ -256,7 +268,8 @@ def _safety(args, res, holdout=None) -> dict:
     from zonojax.sim._evaluate_registry import esn_mpc_config
 
     h = holdout or args.holdout
-    cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance)
+    cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
+                         speed_inflation=args.speed_inflation)
     cont = S.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
                                     cfg)
     contacts = S.first_contacts(res, cont)
@@ -353,7 +366,8 @@ def run_replay(args) -> int:
             try:
                 # the weights trained without h
                 planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
-                                       args.safety_margin, _lanes(args), args.plan_distance)
+                                       args.safety_margin, _lanes(args), args.plan_distance,
+                                       speed_inflation=args.speed_inflation)
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
                 rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,

@@ -15,7 +15,7 @@ PREDICTION_INFLATION = 0.1
 RECOVERY_HORIZON = 10
 # s: pedestrian k's rows need a further SPEED_INFLATION * (its observed speed)
 # (MPCConfig.speed_inflation): docs/loop.md
-SPEED_INFLATION = 0.15
+SPEED_INFLATION = 0.0
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,

@@ -1,8 +1,8 @@
 """Process-level helpers for long JAX sessions (notebooks, sweeps, test workers).
 
 Why this exists: on the CPU each compiled XLA program keeps its machine code in memory maps of
-its own — about 1 700 for one ESN-MPC ``solve`` at P = 30, 2 100 with
-``MPCConfig(polish=True)`` — and Linux caps a process at
+its own — about 1 700 for one ESN-MPC ``solve`` at P = 30 with the paper's rows, 2 000 with
+``zonojax navigate``'s Definition 1 rows and recovery (jax 0.10.2) — and Linux caps a process at
 ``vm.max_map_count`` maps (65 530 by default). A process that compiles some 35 distinct solver
 programs (other configs, crowd capacities, batch sizes, ``jax.grad``/``jax.jvp`` of them) and
 keeps them all reaches the cap, and the next compilation aborts the process with

@@ -209,8 +209,8 @@ def test_short_training_lowers_losses_on_real_data():
 def test_shipped_weights_reproduce_recorded_subset_accuracy(holdout, tmp_path):
     import json
 
-    from zonojax.cli._sgan import SUBSET_SCENES
     from zonojax.cli import main
+    from zonojax.cli._sgan import SUBSET_SCENES
 
     card = sg.load_card(holdout)
     rec = card["metrics"]["subset"]

@@ -285,8 +285,8 @@ def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run)
     observation and applied u_f0; it equals the zonotope of a fresh solve (planner.draw) on
     the same observation and warm start, and its margins are zonojax.zonotope's."""
     from zonojax.models import load_pretrained
-    from zonojax.sim import _evaluate_safety as SF
-    from zonojax.sim._evaluate_registry import esn_mpc_config
+    from zonojax.sim.evaluate import _safety as SF
+    from zonojax.sim.evaluate._registry import esn_mpc_config
 
     planner, res = standing_run
     cfg = esn_mpc_config()
@@ -313,7 +313,7 @@ def test_prediction_containment_without_pedestrian_slots():
     evaluating any network."""
     from types import SimpleNamespace
 
-    from zonojax.sim import _evaluate_safety as SF
+    from zonojax.sim.evaluate import _safety as SF
 
     t, k = 5, 3
     traj = SimpleNamespace(ped_positions=np.zeros((1, t + 1, 0, 2)),

@@ -309,7 +309,7 @@ def test_esn_mpc_closed_loop_without_pedestrians_reaches_goal():
     """The paper's planner with the shipped UNIV weights, warm-started step to step; also the
     decoupled baseline's network surgery pins PPN's outputs to those at the fixed dp."""
     from zonojax.models import load_pretrained, ppn_predict
-    from zonojax.sim import _evaluate_mpc as VM
+    from zonojax.sim.evaluate import _mpc as VM
 
     ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
     dp = jnp.array([0.3, 0.1])

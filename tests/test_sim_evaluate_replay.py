@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from zonojax.data import read_scene, resolve_data_dir
-from zonojax.sim import _evaluate_replay as R
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
+from zonojax.sim.evaluate import _replay as R
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,8 @@ import gc
 import jax
 
 __all__ = [
-    "memory_maps_in_use",
     "memory_map_limit",
+    "memory_maps_in_use",
     "release_compiled_programs_if_near_map_limit",
 ]
 

@@ -17,9 +17,9 @@ import jax
 import numpy as np
 from IPython.display import Image, display
 
-from zonojax.sim import _evaluate_figures as F
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
+from zonojax.sim.evaluate import _figures as F
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (2, 30) if SMALL else (10, 100)

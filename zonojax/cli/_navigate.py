@@ -19,7 +19,7 @@ import time
 
 from zonojax.cli._common import HOLDOUTS as _DATA_HOLDOUTS
 from zonojax.cli._common import nonnegative_int, positive_int
-from zonojax.sim._evaluate_registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
+from zonojax.sim.evaluate._registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
 
 HOLDOUTS = ("univ",) + tuple(h for h in _DATA_HOLDOUTS if h != "univ")  # univ first: the default
 
@@ -252,8 +252,8 @@ def _safety(args, res, holdout=None) -> dict:
     """ESN-MPC's prediction containment and first-contact breakdown for the JSON."""
     from zonojax.models import load_pretrained
     from zonojax.mpc import STATUS_NAMES
-    from zonojax.sim import _evaluate_safety as S
-    from zonojax.sim._evaluate_registry import esn_mpc_config
+    from zonojax.sim.evaluate import _safety as S
+    from zonojax.sim.evaluate._registry import esn_mpc_config
 
     h = holdout or args.holdout
     cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance)
@@ -270,7 +270,7 @@ def _safety(args, res, holdout=None) -> dict:
 def _figures(args, groups, fig_runs, planners) -> None:
     import numpy as np
 
-    from zonojax.sim import _evaluate_figures as F
+    from zonojax.sim.evaluate import _figures as F
 
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "results.png")
@@ -319,8 +319,8 @@ def _write_json(path, obj) -> None:
 
 def run_replay(args) -> int:
     from zonojax.data import read_scene, split_files
-    from zonojax.sim import _evaluate_replay as R
     from zonojax.sim import env as E
+    from zonojax.sim.evaluate import _replay as R
 
     scenes = args.replay or ["univ"]
     if "all" in scenes:

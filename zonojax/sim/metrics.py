@@ -2,12 +2,18 @@
 
 from zonojax.sim._metrics import (
     N_STATUS,
-    TrialMetrics,
     Trajectory,
+    TrialMetrics,
     batch_metrics,
     summarize,
     trial_metrics,
 )
 
-__all__ = ["N_STATUS", "TrialMetrics", "Trajectory", "batch_metrics", "summarize",
-           "trial_metrics"]
+__all__ = [
+    "N_STATUS",
+    "Trajectory",
+    "TrialMetrics",
+    "batch_metrics",
+    "summarize",
+    "trial_metrics",
+]

@@ -29,8 +29,8 @@ import jax.numpy as jnp
 
 from zonojax._checks import finite_real, static_int
 from zonojax.models import LATENT_DIM
-from zonojax.sim._evaluate import Planner, plan_info
-from zonojax.sim._evaluate_planners import check_capacity
+from zonojax.sim.evaluate._loop import Planner, plan_info
+from zonojax.sim.evaluate._planners import check_capacity
 
 
 def _freeze_enxt(params, dp):
@@ -216,7 +216,7 @@ def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Plann
 
     def solve(u0, obs):
         def newton(u, rho):
-            f = lambda w: merit(w.reshape(n, 2), obs, rho)  # noqa: E731
+            f = lambda w: merit(w.reshape(n, 2), obs, rho)
             w = u.ravel()
             gr = jax.grad(f)(w)
             h = jax.hessian(f)(w)

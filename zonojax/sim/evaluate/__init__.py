@@ -1,7 +1,9 @@
-"""Batched, sharded closed-loop trials, planners and baselines; see
-:mod:`zonojax.sim._evaluate`."""
+"""Batched, sharded closed-loop trials (``_loop``), the planners (``_mpc``: ESN-MPC and
+LIP-MPC-CV; ``_planners``: the social-force robot), planners and crowds by name
+(``_registry``), real-crowd replay (``_replay``), safety breakdowns (``_safety``) and the
+results figures (``_figures``)."""
 
-from zonojax.sim._evaluate import (
+from zonojax.sim.evaluate._loop import (
     CrowdModel,
     LoopState,
     PlanInfo,
@@ -23,14 +25,14 @@ from zonojax.sim._evaluate import (
     time_planner,
     trial_keys,
 )
-from zonojax.sim._evaluate_mpc import CVMPCConfig, esn_mpc, lip_mpc_cv
-from zonojax.sim._evaluate_planners import (
+from zonojax.sim.evaluate._mpc import CVMPCConfig, esn_mpc, lip_mpc_cv
+from zonojax.sim.evaluate._planners import (
     SocialForceRobotConfig,
     goal_tracker,
     lip_track,
     social_force_robot,
 )
-from zonojax.sim._evaluate_registry import (
+from zonojax.sim.evaluate._registry import (
     BASELINES,
     CLEARANCE_GROWTH,
     CROWDS,

@@ -32,12 +32,13 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
     authors softened them with a penalty of 100). ``lanes``: the coupled ESN-MPC solves
     each step's trials as one work queue of that many lanes (``esn_mpc``'s ``lanes``); the
     other planners have no queue and ignore it."""
-    from zonojax.sim import evaluate as V
+    from zonojax.sim.evaluate._mpc import esn_mpc, lip_mpc_cv
+    from zonojax.sim.evaluate._planners import social_force_robot
 
     if name == "social_force_robot":
-        return V.social_force_robot(capacity=capacity)
+        return social_force_robot(capacity=capacity)
     if name == "lip_mpc_cv":
-        return V.lip_mpc_cv(capacity=capacity)
+        return lip_mpc_cv(capacity=capacity)
     if name in ("esn_mpc", "esn_mpc_decoupled"):
         from zonojax.models import load_pretrained
 
@@ -46,8 +47,8 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
                              prediction_inflation, recovery_horizon, speed_inflation)
         coupled = name == "esn_mpc"
-        return V.esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
-                         lanes=lanes if coupled else None)
+        return esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
+                       lanes=lanes if coupled else None)
     raise ValueError(f"unknown planner {name!r}; expected one of {PLANNERS}")
 
 
@@ -74,7 +75,7 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
 def make_crowd(name: str, holdout: str = "univ"):
     """A :class:`CrowdModel` by name (SGAN with the weights trained without ``holdout``)."""
     from zonojax.sim import crowds
-    from zonojax.sim import evaluate as V
+    from zonojax.sim.evaluate._loop import CrowdModel
 
     if name == "sgan":
         params = crowds.default_params("sgan", holdout=holdout)
@@ -82,4 +83,4 @@ def make_crowd(name: str, holdout: str = "univ"):
         params = crowds.default_params(name)
     else:
         raise ValueError(f"unknown crowd {name!r}; expected one of {CROWDS}")
-    return V.CrowdModel(name, params, crowds.get_model(name).step)
+    return CrowdModel(name, params, crowds.get_model(name).step)

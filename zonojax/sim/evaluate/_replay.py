@@ -188,7 +188,7 @@ def replay_errors(robot_xy: np.ndarray, real_paths: np.ndarray, horizons: np.nda
 def replay_crowd_model():
     """The crowd model of replay trials (per-trial tracks, no wrap)."""
     from zonojax.sim import crowds
-    from zonojax.sim._evaluate import CrowdModel
+    from zonojax.sim.evaluate._loop import CrowdModel
 
     return CrowdModel("replay", None, crowds.get_model("replay").step, batched_params=True,
                       wrap=False)
@@ -199,7 +199,7 @@ def run_replay(trials: ReplayTrials, planner, env: EnvConfig | None = None, *, c
     """Run one scene's replay trials; returns ``(Result, per-trial dict of arrays)`` with
     ``ade``, ``fde``, ``success``, ``min_distance``, ``collision``, ``robot_caused_collision``,
     ``horizon``, ``ped_id``."""
-    from zonojax.sim._evaluate import run_trials
+    from zonojax.sim.evaluate._loop import run_trials
 
     env = EnvConfig() if env is None else env
     env = dataclasses.replace(env, n_steps=trials.n_steps)
@@ -221,7 +221,7 @@ def summarize_replay(per: dict) -> dict:
     """Aggregates of :func:`run_replay`'s per-trial arrays (medians and means)."""
     md = per["min_distance"][np.isfinite(per["min_distance"])]
     return {
-        "trials": int(len(per["ade"])),
+        "trials": len(per["ade"]),
         "ade_mean": float(np.mean(per["ade"])), "ade_median": float(np.median(per["ade"])),
         "fde_mean": float(np.mean(per["fde"])), "fde_median": float(np.median(per["fde"])),
         "success_rate": float(np.mean(per["success"])),

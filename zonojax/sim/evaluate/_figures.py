@@ -138,7 +138,7 @@ def _drawn(planner, result, i, t):
 
     if planner.draw is None or result.observations is None or t >= result.trajectory.u.shape[1]:
         return None
-    pick = lambda tree: jax.tree.map(lambda x: x[i, t], tree)  # noqa: E731
+    pick = lambda tree: jax.tree.map(lambda x: x[i, t], tree)
     obs = pick(result.observations)
     ego, ped, _ = _jit_draw(planner)(pick(result.carries), obs, jax.random.PRNGKey(0))
     return ego, ped, np.asarray(obs.ped_mask)

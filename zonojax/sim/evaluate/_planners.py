@@ -67,7 +67,7 @@ def social_force_robot(config: SocialForceRobotConfig = SocialForceRobotConfig()
                        capacity: int | None = None):
     """The social-force robot as a :class:`Planner` (no warm start: the carry is empty).
     ``capacity``: ``None`` (the whole crowd) or an int ``>= 0``."""
-    from zonojax.sim._evaluate import Planner, plan_info
+    from zonojax.sim.evaluate._loop import Planner, plan_info
 
     if not isinstance(config, SocialForceRobotConfig):
         raise TypeError(f"social_force_robot: config must be a SocialForceRobotConfig, got "
@@ -101,7 +101,7 @@ def social_force_robot(config: SocialForceRobotConfig = SocialForceRobotConfig()
 def goal_tracker(v0: float = 0.8, lip: LIPParams = LIPParams()):
     """Walk straight to the goal, ignoring everybody (a sanity reference, not a baseline).
     ``v0``: walking speed (m/s), a finite number ``>= 0``."""
-    from zonojax.sim._evaluate import Planner, plan_info
+    from zonojax.sim.evaluate._loop import Planner, plan_info
 
     v0 = finite_real("goal_tracker", "v0", v0, lo=0.0)
     if not isinstance(lip, LIPParams):

@@ -32,7 +32,7 @@ _WRAP_JUMP = 3.0  # m in one 0.4 s step: only a wrap at the arena edge moves a p
 @functools.partial(jax.jit, static_argnames=("config",))
 def _predicted(ppn_params, esn_params, config, observations, u_f0):
     from zonojax import mpc
-    from zonojax.sim._evaluate_mpc import observation_problem
+    from zonojax.sim.evaluate._mpc import observation_problem
 
     def one(obs, uf):
         geo = mpc.plan_geometry(observation_problem(obs, ppn_params, esn_params), config, uf)

@@ -17,6 +17,7 @@ from zonojax.sim import crowds
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
 from zonojax.sim import metrics as M
+from zonojax.sim.evaluate import _loop as L  # internals: the compile cache, sharding
 
 
 def _social_force_crowd():
@@ -143,11 +144,11 @@ def test_no_pedestrians_reaches_goal():
 def test_second_run_does_not_recompile(short_run):
     cfg, _ = short_run
     crowd, planner = _social_force_crowd(), PLANNER
-    n = V.compile_cache_size()
+    n = L.compile_cache_size()
     # same shapes and settings as the fixture's run, new random trials: reuses its executable
     r = V.run_trials(cfg, crowd, planner, jax.random.PRNGKey(6), 5, chunk=4, progress=False,
                      record_observations=True)
-    assert V.compile_cache_size() == n and r.compile_s == 0.0
+    assert L.compile_cache_size() == n and r.compile_s == 0.0
 
 
 def test_npz_roundtrip(tmp_path, short_run):
@@ -237,13 +238,14 @@ def test_esn_mpc_work_queue_step_matches_per_trial_solves():
 SHARD_SCRIPT = textwrap.dedent("""
     import jax, numpy as np
     from zonojax.sim import crowds, env as E, evaluate as V
+    from zonojax.sim.evaluate import _loop as L  # internals: the compile cache, sharding
     assert len(jax.devices()) == 2, jax.devices()
     cfg = E.EnvConfig(n_pedestrians=5, n_steps=8)
     crowd = V.CrowdModel("social_force", crowds.default_params("social_force"),
                          crowds.get_model("social_force").step)
     pl = V.social_force_robot()
     a = V.run_trials(cfg, crowd, pl, jax.random.PRNGKey(2), 5, chunk=4, progress=False)
-    n_sharded = V.last_sharding_devices()
+    n_sharded = L.last_sharding_devices()
     b = V.run_trials(cfg, crowd, pl, jax.random.PRNGKey(2), 5, chunk=4, progress=False,
                      devices=jax.devices()[:1])
     def plan_batch(carries, obs, keys, active):  # the batched path, through shard_map

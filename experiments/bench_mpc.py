@@ -214,7 +214,11 @@ def throughput(args, pp, ep, cfg, out, sizes):
     base = [scenario(rng, pp, ep, int(rng.integers(0, 31))) for _ in range(256)]
     rows = []
     for b in sizes:
-        probs = mpc.stack_problems([base[i % len(base)] for i in range(b)])
+        t0 = time.perf_counter()
+        probs = jax.block_until_ready(mpc.stack_problems([base[i % len(base)]
+                                                          for i in range(b)]))
+        stack_s = time.perf_counter() - t0
+        print(f"batch {b:6d}: stack_problems {stack_s:.3f} s", flush=True)
         ref = None
         for lanes in [None] + sorted({x for x in args.lanes if x < b}):
             def run(probs=probs, lanes=lanes):
@@ -231,7 +235,8 @@ def throughput(args, pp, ep, cfg, out, sizes):
             t = float(np.median(ts))
             st = np.asarray(sols.status)
             it = np.asarray(sols.stats.iterations)
-            row = {"batch": b, "lanes": lanes, "first_call_s": comp, "median_s": t,
+            row = {"batch": b, "lanes": lanes, "stack_s": stack_s, "first_call_s": comp,
+                   "median_s": t,
                    "solves_per_s": b / t, "solved_or_feasible": int(np.sum(np.isin(st, HOLDS))),
                    "mean_iterations": float(it.mean()), "max_iterations": int(it.max()),
                    "nan": int(np.sum(~np.isfinite(np.asarray(sols.u))))}

@@ -16,7 +16,6 @@ from zonojax.mpc._nlp import (
     geometry,
     initial_guess,
     keeps_distance,
-    speed_margins,
 )
 from zonojax.mpc._problem import (
     MPCConfig,
@@ -189,7 +188,7 @@ def foot_violation(ctx, config, feet):
             p1 = ctx.x0[:2] + first_displacement(config.lip, ctx.x0, s)
             first = Geometry(geo.ego_center[:1], geo.ego_gens[:1], geo.ped_center[:, :1],
                              geo.ped_gens[:, :1])
-            return collision_rows(config, first, p1[None, :], speed_margins(ctx, config))
+            return collision_rows(config, first, p1[None, :], ctx.ped_extra)
     else:
         def rows(s):
             return collision_rows(config, geometry(ctx, config, s))

@@ -54,6 +54,7 @@ class Context(NamedTuple):
     esn: dict
     esn_latent: jax.Array
     cost_scale: jax.Array | None
+    ped_extra: jax.Array  # (P, 1) m, speed_inflation * each pedestrian's observed speed
 
 
 class Geometry(NamedTuple):
@@ -137,7 +138,7 @@ def make_context(problem: MPCProblem, config: MPCConfig) -> Context:
     prep = prepare(problem.ppn_params, problem.esn_params, problem.ped_history, mask, p0, goal,
                    problem.ppn_latent)
     return Context(x0, goal, theta_goal, prep, prep.mask, problem.ppn_params, problem.esn_params,
-                problem.esn_latent, problem.cost_scale)
+                   problem.esn_latent, problem.cost_scale, _speed_extra(prep, config))
 
 
 def geometry(ctx: Context, config: MPCConfig, u_f0) -> Geometry:
@@ -201,10 +202,13 @@ def clearance(geo: Geometry, positions):
     return jnp.max(rows, axis=-1)
 
 
-def speed_margins(ctx: Context, config: MPCConfig):
+def _speed_extra(prep, config: MPCConfig):
     """``speed_inflation * v_k`` (m) per pedestrian, ``(P, 1)``: ``v_k`` its last observed
-    speed (m/s)."""
-    last = ctx.prep.ped_past[:, -2, :]  # previous position relative to the current one
+    speed (m/s); zeros without a speed term."""
+    last = prep.ped_past[:, -2, :]  # previous position relative to the current one
+    if not config.speed_inflation:
+        return jnp.zeros_like(last[:, :1])
+    # + 1e-12: a finite gradient for a standing pedestrian
     speed = jnp.sqrt(jnp.sum(last * last, axis=-1) + 1e-12) / config.lip.step_time
     return (config.speed_inflation * speed)[:, None]
 
@@ -213,7 +217,7 @@ def collision_rows(config: MPCConfig, geo: Geometry, positions=None, extra=0.0):
     """The pedestrian rows ``(P, N)``, ``<= 0`` when satisfied: the paper's
     ``safety_margin - margin(<c_ego, [G_ego G_k]>, c_k)`` (functions of ``u_f0`` alone), or
     with ``safety_distance`` ``d + extra - clearance(geo, p_{q+1})`` (``positions (N, 2)``;
-    ``extra`` the per-pedestrian :func:`speed_margins`)."""
+    ``extra`` the per-pedestrian ``Context.ped_extra``)."""
     if keeps_distance(config):
         steps = jnp.arange(positions.shape[0], dtype=positions.dtype)
         need = (config.safety_distance + config.prediction_inflation
@@ -230,7 +234,7 @@ def constraint_parts(ctx: Context, config: MPCConfig, xs, geo: Geometry):
     v = xs[1:, 2]
     g_vel = jnp.stack([v - lip.v_bounds[1], lip.v_bounds[0] - v], axis=-1)  # (N, 2)
     g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])  # (N, 6)
-    return g_vel, g_cont, collision_rows(config, geo, xs[1:, :2], speed_margins(ctx, config))
+    return g_vel, g_cont, collision_rows(config, geo, xs[1:, :2], ctx.ped_extra)
 
 
 def flat_rows(parts, mask):

@@ -17,7 +17,6 @@ from zonojax.mpc._nlp import (
     clearance,
     geometry,
     rollout,
-    speed_margins,
     steady_foot,
     terminal_cost,
 )
@@ -159,7 +158,7 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best):
     lip = config.lip
     steps = jnp.minimum(jnp.arange(m), n - 1).astype(plans.dtype)
     need = (config.safety_distance + config.prediction_inflation
-            + config.clearance_growth * steps) + speed_margins(ctx, config)  # (P, M)
+            + config.clearance_growth * steps) + ctx.ped_extra  # (P, M)
 
     def score(geo, u):
         xs = rollout(lip, ctx.x0, u)

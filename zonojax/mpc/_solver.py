@@ -58,7 +58,6 @@ from zonojax.mpc._nlp import (
     make_context,
     precise,
     rollout,
-    speed_margins,
     terminal_cost,
 )
 from zonojax.mpc._problem import (
@@ -374,7 +373,6 @@ def make_ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
 
     keeps_d = keeps_distance(config)
     live = coll_live[:, None]
-    speed_margin = speed_margins(ctx, config)
 
     def g_local(w_, geo0, dgeo, peds=True):
         """Velocity and containment rows (with ``safety_distance`` and ``peds`` the
@@ -388,7 +386,7 @@ def make_ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
         g_cont = facet_rows(geo.ego_center, geo.ego_gens, xs[1:, :2])
         rows = [g_vel.reshape(-1), g_cont.reshape(-1)]
         if keeps_d and peds:
-            gc = collision_rows(config, geo, xs[1:, :2], speed_margin)
+            gc = collision_rows(config, geo, xs[1:, :2], ctx.ped_extra)
             rows.append(jnp.where(live, gc, -1.0).reshape(-1))
         return jnp.concatenate(rows)
 

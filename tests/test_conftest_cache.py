@@ -40,7 +40,7 @@ def _inner_session(tmp_path, extra_env=None, args=()):
     env.update({"PROBE_OUT": str(out), "JAX_PLATFORMS": "cpu"}, **(extra_env or {}))
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                            *args, str(root)], cwd=root, env=env, capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
     return json.loads(out.read_text())
 

@@ -38,11 +38,11 @@ def _good():
     (lambda d: d["options"].__setitem__("sensing_radius", -1), "options.sensing_radius"),
     (lambda d: d["options"].__setitem__("safety_margin", None), "options.safety_margin"),
     (lambda d: d["options"].__setitem__("networks", "trained"), "options.networks"),
-    (lambda d: d.__setitem__("option", d.pop("options")), r"unknown scenario field.*'option'.*"
-                                                          r"allowed: .*'options'"),
+    (lambda d: d.__setitem__("option", d.pop("options")), (r"unknown scenario field.*'option'.*"
+                                                           r"allowed: .*'options'")),
     (lambda d: d.__setitem__("pedestrian", []), "'pedestrian'"),
-    (lambda d: d["robot"].__setitem__("omega", 0.1), r"'robot' field.*'omega'.*allowed: "
-                                                     r"\['theta', 'v', 'x', 'y'\]"),
+    (lambda d: d["robot"].__setitem__("omega", 0.1), (r"'robot' field.*'omega'.*allowed: "
+                                                      r"\['theta', 'v', 'x', 'y'\]")),
 ])
 def test_bad_scenarios_name_the_field(mutate, field):
     d = _good()

@@ -102,7 +102,8 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
     for field, jac in (("goal", j_goal[0]), ("x0", j_x0[0])):
         base = getattr(problem, field)
         fd = _central_difference(
-            lambda v: mpc.solve(problem.replace(**{field: jnp.asarray(v, base.dtype)}), CFG).u,
+            lambda v, field=field, base=base: mpc.solve(
+                problem.replace(**{field: jnp.asarray(v, base.dtype)}), CFG).u,
             base)
         np.testing.assert_allclose(_well_determined(jac), _well_determined(fd),
                                    rtol=0.05, atol=4e-3, err_msg=field)

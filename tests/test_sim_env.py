@@ -20,7 +20,7 @@ def batch():
 
 
 def test_robot_start_distribution(batch):
-    cfg, sc = batch
+    _, sc = batch
     assert np.all(sc.robot[:, 0] == 0.0)
     assert np.all(sc.robot[:, 2] == 0.0) and np.all(sc.robot[:, 3] == 0.0)
     y = sc.robot[:, 1]

@@ -65,10 +65,10 @@ def _python_metrics(traj, i, tol, d):
     counts = [0] * M.N_STATUS
     for t in range(end):
         counts[int(status[t])] += 1
-    return dict(success=success, steps_to_goal=k if success else -1,
-                mean_velocity=sum(vel) / len(vel), min_distance=min_d,
-                collision=coll > 0, collision_steps=coll, path_length=path,
-                status_counts=counts)
+    return {"success": success, "steps_to_goal": k if success else -1,
+            "mean_velocity": sum(vel) / len(vel), "min_distance": min_d,
+            "collision": coll > 0, "collision_steps": coll, "path_length": path,
+            "status_counts": counts}
 
 
 def test_metrics_agree_with_python_recomputation(short_run):
@@ -268,7 +268,7 @@ def test_sharded_equals_unsharded():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
     out = subprocess.run([sys.executable, "-c", SHARD_SCRIPT], env=env, capture_output=True,
-                         text=True, timeout=300)
+                         text=True, timeout=300, check=False)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "SHARDED_OK 2" in out.stdout
 

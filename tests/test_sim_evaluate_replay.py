@@ -18,7 +18,9 @@ def scene():
 def _raw_tracks(path):
     """Plain read of the file: {ped_id: [(frame, x, y), ...]} sorted by frame."""
     tracks = {}
-    for line in open(path):
+    with open(path) as f:
+        lines = f.readlines()
+    for line in lines:
         parts = line.split()
         if len(parts) != 4:
             continue

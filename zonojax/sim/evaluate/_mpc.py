@@ -235,7 +235,7 @@ def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Plann
         u = jnp.clip(u0, lo, hi)
         iters = 0
         for rho in config.penalties:
-            u = jax.lax.fori_loop(0, config.newton_steps, lambda i, w: newton(w, rho), u)
+            u = jax.lax.fori_loop(0, config.newton_steps, lambda i, w, rho=rho: newton(w, rho), u)
             iters += config.newton_steps
         cost, g = terms(u, obs)
         viol = jnp.maximum(jnp.max(g, initial=-jnp.inf), 0.0)

@@ -48,8 +48,7 @@ def main(argv=None):
     import mujoco
     from mujoco import mjx
 
-    from zonojax.fullorder._controller import Command, control, init_ctrl_state
-    from zonojax.fullorder._sim import make_sim
+    from zonojax.fullorder import Command, control, init_ctrl_state, make_sim
 
     sim = make_sim()
     m = sim.model

@@ -69,7 +69,7 @@ def stats(ts):
 
 
 def latency(args, pp, ep, cfg, out):
-    from zonojax.mpc._reference import ReferenceSolver
+    from zonojax.mpc import ReferenceSolver
 
     rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
@@ -165,7 +165,7 @@ def latency(args, pp, ep, cfg, out):
 
 def agreement(args, pp, ep, cfg, out):
     """Random scenarios with 0-30 pedestrians: cost gap and violations vs IPOPT."""
-    from zonojax.mpc._reference import ReferenceSolver
+    from zonojax.mpc import ReferenceSolver
 
     rng = np.random.default_rng(args.seed + 1)
     refs, cases = {}, []

@@ -38,10 +38,10 @@ def main() -> None:
     if any(n < 1 for n in a.lanes):
         p.error("--lanes must be >= 1")
 
-    from zonojax.cli._navigate import _machine
     from zonojax.sim import env as E
     from zonojax.sim import evaluate as V
     from zonojax.sim.evaluate import make_crowd, make_planner
+    from zonojax.utils import machine_info
 
     crowd = make_crowd(a.crowd)
     planner = make_planner(a.planner)
@@ -62,7 +62,7 @@ def main() -> None:
 
     runs, lock = timed_runs(planner)
     out = {"trials": a.trials, "steps": a.steps, "pedestrians": a.pedestrians,
-           "crowd": a.crowd, "planner": a.planner, "machine": _machine(), "runs": runs,
+           "crowd": a.crowd, "planner": a.planner, "machine": machine_info(), "runs": runs,
            "trial_steps_per_s": a.trials * a.steps / lock}
     out["queue"] = {}
     for lanes in a.lanes:

@@ -46,8 +46,7 @@ def main(argv=None):
         )
     import numpy as np
 
-    from zonojax.fullorder._figure import plot_tracking
-    from zonojax.fullorder._sim import TrialResult
+    from zonojax.fullorder import TrialResult, plot_tracking
 
     z = np.load(args.src)
     res = TrialResult(z["plans"], z["actual"], z["fell"], z["fall_time"], z["trace"], {},

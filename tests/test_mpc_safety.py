@@ -11,7 +11,7 @@ import pytest
 from zonojax import mpc
 from zonojax import zonotope as zt
 from zonojax.mpc import _nlp as NLP
-from zonojax.mpc import _solver as S
+from zonojax.mpc import _passes as S
 from zonojax.sim import crowds
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V

@@ -14,7 +14,7 @@ from zonojax.models import esn_predict, ppn_predict
 from zonojax.mpc import _batch as B
 from zonojax.mpc import _first_foot as FF
 from zonojax.mpc import _nlp as NLP
-from zonojax.mpc import _solver as S
+from zonojax.mpc import _passes as S
 
 # Pedestrian slots: the same as the fixed 10-pedestrian scenarios of test_mpc_reference.py
 # and the scenario of test_mpc_cli.py, so that the default-config programs compile once in

@@ -1,4 +1,5 @@
-"""Process-level helpers for long JAX sessions (notebooks, sweeps, test workers).
+"""Process-level helpers: the machine a run is on (``machine_info``), and memory maps for long
+JAX sessions (notebooks, sweeps, test workers).
 
 Why this exists: on the CPU each compiled XLA program keeps its machine code in memory maps of
 its own — about 1 700 for one ESN-MPC ``solve`` at P = 30 with the paper's rows, 2 000 with
@@ -14,10 +15,13 @@ compiled again on their next call. See docs/troubleshooting.md.
 from __future__ import annotations
 
 import gc
+import os
+import platform
 
 import jax
 
 __all__ = [
+    "machine_info",
     "memory_map_limit",
     "memory_maps_in_use",
     "release_compiled_programs_if_near_map_limit",
@@ -64,3 +68,13 @@ def release_compiled_programs_if_near_map_limit(fraction: float = 0.8) -> bool:
     jax.clear_caches()
     gc.collect()
     return True
+
+
+def machine_info() -> dict:
+    """What a benchmark or evaluation ran on: JAX's platform, device kind and count, the
+    CPU count, the Python and JAX versions (recorded in the JSON the CLI and
+    ``experiments/`` write)."""
+    d = jax.devices()
+    return {"platform": d[0].platform, "device": d[0].device_kind, "devices": len(d),
+            "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "jax": jax.__version__}

@@ -82,7 +82,7 @@ for name in ("velocity", "containment", "collision", "input"):
 # same constraints, and hands the NLP to IPOPT (50 iterations, as the authors did).
 
 # %%
-from zonojax.mpc._reference import ReferenceSolver
+from zonojax.mpc import ReferenceSolver
 
 ref = ReferenceSolver(ppn, esn, 4, cfg)
 r = ref.solve(problem)

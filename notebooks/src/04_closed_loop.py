@@ -19,7 +19,6 @@ from IPython.display import Image, display
 
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
-from zonojax.sim.evaluate import _figures as F
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (2, 30) if SMALL else (10, 100)
@@ -58,7 +57,7 @@ for crowd_name in CROWDS:
 # pedestrian (dashed: the safety distance d = 0.5 m).
 
 # %%
-F.results_figure(groups, f"{out}/results.png")
+V.results_figure(groups, f"{out}/results.png")
 display(Image(f"{out}/results.png"))
 
 # %% [markdown]
@@ -68,7 +67,7 @@ display(Image(f"{out}/results.png"))
 
 # %%
 env, res = runs[("sgan", max(SIZES))]
-F.frames_figure(env, planner, res, 0, f"{out}/frames.png", n_frames=3 if SMALL else 4)
+V.frames_figure(env, planner, res, 0, f"{out}/frames.png", n_frames=3 if SMALL else 4)
 display(Image(f"{out}/frames.png"))
-F.trial_gif(env, planner, res, 0, f"{out}/trial.gif")
+V.trial_gif(env, planner, res, 0, f"{out}/trial.gif")
 display(Image(f"{out}/trial.gif"))

@@ -17,8 +17,7 @@ import jax
 import numpy as np
 from IPython.display import Image, display
 
-from zonojax.fullorder import esn_mpc_plans, make_sim, run_trials, tracking_metrics
-from zonojax.fullorder._figure import plot_tracking
+from zonojax.fullorder import esn_mpc_plans, make_sim, plot_tracking, run_trials, tracking_metrics
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
 TRIALS, STEPS = (1, 10) if SMALL else (4, 25)

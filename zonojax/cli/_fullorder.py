@@ -130,11 +130,11 @@ def run(args) -> int:
     import jax
     import numpy as np
 
-    from zonojax.fullorder import resolve_model_path
-    from zonojax.fullorder._sim import (
+    from zonojax.fullorder import (
         TrialConfig,
         default_plans,
         make_sim,
+        resolve_model_path,
         run_trials,
         tracking_metrics,
     )
@@ -149,7 +149,7 @@ def run(args) -> int:
     path = resolve_model_path(args.digit_model)
     record_every = None
     if args.clip is not None:
-        from zonojax.fullorder._render import ensure_gl
+        from zonojax.fullorder import ensure_gl
 
         if args.clip.suffix.lower() != ".gif":
             raise ValueError(f"--clip writes a GIF: give a .gif path, got {str(args.clip)!r}")
@@ -177,7 +177,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     sim = make_sim(path)
     if args.plan_source == "esn-mpc":
-        from zonojax.fullorder._plans import esn_mpc_plans
+        from zonojax.fullorder import esn_mpc_plans
 
         plans, nav = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
                                  crowd=args.crowd, v_max=args.v_max, seed=args.seed)
@@ -217,12 +217,12 @@ def run(args) -> int:
     elif args.plan_source == "esn-mpc":
         metrics.update(pedestrians=args.pedestrians, crowd=args.crowd, v_max_mps=args.v_max)
     if args.clip is not None:
-        from zonojax.fullorder._render import render_clip
+        from zonojax.fullorder import render_clip
 
         k = args.clip_trial
         people = None
         if args.plan_source == "esn-mpc":  # the crowd the plan was made in, moved like it
-            from zonojax.fullorder._plans import pedestrians_on_trial
+            from zonojax.fullorder import pedestrians_on_trial
 
             tj = nav.trajectory
             people = pedestrians_on_trial(
@@ -268,7 +268,7 @@ def run(args) -> int:
                                                     "qpos_t": res.qpos_t}),
         )
         try:
-            from zonojax.fullorder._figure import plot_tracking
+            from zonojax.fullorder import plot_tracking
 
             plot_tracking(res, args.out / "fig_full_body.png")
             print(f"wrote {args.out / 'fig_full_body.png'}")

@@ -14,13 +14,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import sys
 import time
 
 from zonojax.cli._common import HOLDOUTS as _DATA_HOLDOUTS
 from zonojax.cli._common import nonnegative_int, positive_int
-from zonojax.sim.evaluate._registry import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
+from zonojax.sim.evaluate import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
+from zonojax.utils import machine_info
 
 HOLDOUTS = ("univ",) + tuple(h for h in _DATA_HOLDOUTS if h != "univ")  # univ first: the default
 
@@ -89,15 +89,6 @@ def register(sub) -> None:
     p.add_argument("--no-gif", action="store_true", help="skip the GIF")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
-
-
-def _machine() -> dict:
-    import jax
-
-    d = jax.devices()
-    return {"platform": d[0].platform, "device": d[0].device_kind, "devices": len(d),
-            "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "jax": jax.__version__}
 
 
 def _fmt(x, spec):
@@ -247,7 +238,7 @@ def run(args) -> int:
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin", "paper_constraints",
                                                      "plan_distance", "speed_inflation")},
-           "planners": planners, "machine": _machine(), "total_s": total}
+           "planners": planners, "machine": machine_info(), "total_s": total}
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
         _write_json(args.json, out)
@@ -265,7 +256,7 @@ def _safety(args, res, holdout=None) -> dict:
     from zonojax.models import load_pretrained
     from zonojax.mpc import STATUS_NAMES
     from zonojax.sim.evaluate import _safety as S
-    from zonojax.sim.evaluate._registry import esn_mpc_config
+    from zonojax.sim.evaluate import esn_mpc_config
 
     h = holdout or args.holdout
     cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
@@ -406,7 +397,7 @@ def run_replay(args) -> int:
     print(f"total {total:.1f} s; ADE/FDE: robot path vs the replaced person's real path "
           f"(mean over trials); d = {args.safety_distance} m")
     if args.json:
-        _write_json(args.json, {"replay": rows, "planners": planners, "machine": _machine(),
+        _write_json(args.json, {"replay": rows, "planners": planners, "machine": machine_info(),
                                 "total_s": total})
         print(f"wrote {args.json}")
     return 0

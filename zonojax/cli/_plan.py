@@ -88,7 +88,7 @@ def _check_keys(obj, allowed, where):
 
 def _options(options, n) -> dict:
     """Validated ``options`` (numbers as numbers); errors name ``options.<field>``."""
-    from zonojax.mpc._problem import MPCConfig
+    from zonojax.mpc import MPCConfig
 
     if not isinstance(options, dict):
         raise ValueError("scenario field 'options' must be an object")

@@ -12,6 +12,7 @@ from zonojax.fullorder._controller import (
     measure,
     standing_qpos,
 )
+from zonojax.fullorder._figure import plot_tracking
 from zonojax.fullorder._kinematics import LegModel, foot_jacobian, foot_pose, ik, leg_model
 from zonojax.fullorder._model import (
     ENV_VAR,
@@ -66,6 +67,7 @@ __all__ = [
     "make_sim",
     "measure",
     "pedestrians_on_trial",
+    "plot_tracking",
     "render_clip",
     "render_frames",
     "resolve_model_path",

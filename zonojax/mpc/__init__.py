@@ -13,6 +13,7 @@ from zonojax.mpc._nlp import (
     plan_margins,
     rollout,
 )
+from zonojax.mpc._passes import solve
 from zonojax.mpc._problem import (
     BRAKE,
     FEASIBLE,
@@ -32,8 +33,8 @@ from zonojax.mpc._problem import (
     shift_warm_start,
     zero_multipliers,
 )
+from zonojax.mpc._reference import ReferenceSolver
 from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
-from zonojax.mpc._solver import solve
 
 __all__ = [
     "BRAKE",
@@ -48,6 +49,7 @@ __all__ = [
     "MPCProblem",
     "Margins",
     "Multipliers",
+    "ReferenceSolver",
     "Solution",
     "Stats",
     "WarmStart",

@@ -22,7 +22,16 @@ from zonojax.mpc._first_foot import (
     tightened_scan,
     unrefined_scan,
 )
+from zonojax.mpc._iterate import masked_step
 from zonojax.mpc._nlp import input_bounds, make_context, precise
+from zonojax.mpc._passes import (
+    best_of,
+    keep_better,
+    needs_polish,
+    polish_start,
+    polishes,
+    solve_impl,
+)
 from zonojax.mpc._problem import (
     MPCConfig,
     MPCProblem,
@@ -30,17 +39,7 @@ from zonojax.mpc._problem import (
     WarmStart,
     problem_batch_axes,
 )
-from zonojax.mpc._solver import (
-    best_of,
-    conclude,
-    keep_better,
-    make_ops,
-    needs_polish,
-    polish_start,
-    polishes,
-    solve_impl,
-    start_state,
-)
+from zonojax.mpc._solver import al_solver, start_state, terminated
 
 
 def solve_batch(problems: MPCProblem, config: MPCConfig = MPCConfig(),
@@ -267,19 +266,18 @@ def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     def entry(pos):  # queue position -> entry (positions past the end: idle lanes)
         return order[jnp.minimum(pos, n_entries - 1)]
 
-    def still_going(st):
-        return (~st.done) & (st.it < config.max_iter)
+    def step(p, setup, st):
+        return masked_step(al_solver(p, config, setup), st)
 
-    def iterate(p, setup, st):
-        new = make_ops(p, config, setup).body(st)
-        return jax.tree_util.tree_map(lambda a, o: jnp.where(still_going(st), a, o), new, st)
+    def still_going(st):
+        return ~terminated(config, st)
 
     def round_(carry):
         # owner: each lane's queue position; positions >= n_todo are idle lanes, which
         # recompute some entry and store nothing
         owner, lane_st, nxt, final = carry
         idx = entry(owner)
-        lane_st = jax.vmap(iterate, in_axes=(axes, 0, 0))(
+        lane_st = jax.vmap(step, in_axes=(axes, 0, 0))(
             _take_problems(problems, idx // n_starts), _take(setups, idx), lane_st)
         stopped = (owner < n_todo) & ~still_going(lane_st)
         final = jax.tree_util.tree_map(
@@ -296,7 +294,8 @@ def _solve_queue(problems: MPCProblem, config: MPCConfig, warm_start, lanes: int
     carry = (owner0, _take(st0, entry(owner0)), jnp.int32(lanes), st0)
     _, _, _, final = jax.lax.while_loop(lambda c: jnp.any(c[0] < n_todo), round_, carry)
     entry_problems = _take_problems(problems, jnp.arange(n_entries, dtype=jnp.int32) // n_starts)
-    sols = jax.vmap(lambda p, su, s: conclude(p, config, su, s), in_axes=(axes, 0, 0))(
+    sols = jax.vmap(lambda p, su, s: al_solver(p, config, su).postprocess(s),
+                    in_axes=(axes, 0, 0))(
         entry_problems, setups, final)
     if n_starts == 1:
         return sols

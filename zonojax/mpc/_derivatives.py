@@ -10,8 +10,8 @@ import jax.numpy as jnp
 
 from zonojax._checks import static_bool
 from zonojax.mpc._implicit import solve_implicit_impl
+from zonojax.mpc._passes import solve_impl
 from zonojax.mpc._problem import MPCConfig, MPCProblem, WarmStart
-from zonojax.mpc._solver import solve_impl
 
 _JACOBIAN_FIELDS = ("goal", "x0", "ped_history", "ppn_latent", "esn_latent")
 

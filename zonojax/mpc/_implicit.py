@@ -50,6 +50,7 @@ from zonojax.mpc._nlp import (
     rollout,
     terminal_cost,
 )
+from zonojax.mpc._passes import solve_impl
 from zonojax.mpc._problem import (
     FEASIBLE,
     SOLVED,
@@ -59,7 +60,6 @@ from zonojax.mpc._problem import (
     Solution,
     WarmStart,
 )
-from zonojax.mpc._solver import solve_impl
 from zonojax.zonotope import Zonotope
 
 # A row is active where its multiplier is positive or it is within this of zero (m or

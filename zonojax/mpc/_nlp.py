@@ -1,7 +1,7 @@
 """The ESN-MPC nonlinear program (DESIGN §6): the solve-constant context, the zonotope
 geometry of a first foot placement, the constraint rows (velocity, containment, pedestrians),
-the objective, the input box and the starting plans. The solvers in ``_solver``,
-``_batch``, ``_implicit`` and ``_reference`` all evaluate this one NLP.
+the objective, the input box and the starting plans. The solvers in ``_solver``
+(with ``_passes`` and ``_batch``), ``_implicit`` and ``_reference`` all evaluate this one NLP.
 
 The NLP, for inputs ``u = (u_q)_{q<N}`` (``u_q = (u_f, u_dtheta)``) and LIP states
 ``x_{q+1} = step(x_q, u_q)``::

@@ -1,7 +1,7 @@
 """The ESN-MPC NLP in CasADi, solved by IPOPT: the authors' toolchain, as a reference.
 
 Optional: needs the ``[reference]`` extra (``pip install zonojax[reference]``, i.e.
-``casadi``); import this module only when you need it (``zonojax.mpc`` does not).
+``casadi``), imported when a :class:`ReferenceSolver` is built, not with ``zonojax.mpc``.
 
 The NLP is the one :func:`zonojax.mpc.solve` solves (``_nlp.py``), built from the
 same network parameters: the PPN and ESN are written as CasADi expressions (dense layers

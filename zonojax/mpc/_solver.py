@@ -1,6 +1,9 @@
 """ESN-MPC solved by an augmented Lagrangian with projected-Newton inner steps (DESIGN §6).
 
-The NLP is in ``_nlp.py``.
+The NLP is in ``_nlp.py``; this module is the iteration, as :class:`ALSolver`
+(``init / step / terminate / postprocess``) run by ``_iterate.py``'s loop, per problem or as
+a work queue (``_batch.py``); the cold starts and the second pass around it are in
+``_passes.py``.
 
 Algorithm (one ``lax.while_loop``, every iteration one Newton step):
   * evaluate the constraints and their Jacobian (forward mode: 8 input tangents through the
@@ -29,6 +32,7 @@ second initial guess (zero inputs) in the same vmapped loop and keeps the better
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 from typing import NamedTuple
 
@@ -40,13 +44,12 @@ from zonojax.mpc._first_foot import (
     FootScan,
     guarded_scan,
     scans_first_foot,
-    start_feet,
     tightened_scan,
 )
+from zonojax.mpc._iterate import iterate
 from zonojax.mpc._nlp import (
     Geometry,
     brake_plan,
-    cold_start,
     collision_rows,
     constraint_parts,
     facet_rows,
@@ -56,7 +59,6 @@ from zonojax.mpc._nlp import (
     input_bounds,
     keeps_distance,
     make_context,
-    precise,
     rollout,
     terminal_cost,
 )
@@ -73,7 +75,6 @@ from zonojax.mpc._problem import (
     Solution,
     Stats,
     WarmStart,
-    zero_multipliers,
 )
 from zonojax.mpc._recovery import recovery_plan
 from zonojax.zonotope import Zonotope
@@ -119,125 +120,6 @@ class _State(NamedTuple):
     viol_age: jax.Array  # iterations since then
 
 
-@precise
-def solve_impl(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
-                polish: bool = True):
-    if polish and polishes(config):
-        if warm_start is not None or config.cold_starts == 1:
-            return _two_pass_solve(problem, config, warm_start)
-        return _polished(problem, config, _solve_starts(problem, config, warm_start))
-    return _solve_starts(problem, config, warm_start)
-
-
-def _solve_starts(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None):
-    """The first pass: every start, the best plan kept."""
-    if warm_start is not None or config.cold_starts == 1:
-        return _solve_from(problem, config, warm_start, jnp.int32(0))
-    # cold: solve from every start together (vmapped) and keep the best plan; the grid
-    # scan of u_f0 depends on the problem alone, so it is done once for all starts
-    starts = jnp.arange(config.cold_starts, dtype=jnp.int32)
-    scan = None
-    if scans_first_foot(config):
-        ctx = make_context(problem, config)
-        lb, ub = input_bounds(ctx, config)
-        firsts = start_feet(ctx, config, None, config.cold_starts, lb, ub)
-        scan = guarded_scan(ctx, config, lb[0], ub[0], firsts)
-    sols = jax.vmap(lambda k: _solve_from(problem, config, None, k, scan))(starts)
-    return best_of(sols, config)
-
-
-def best_of(sols: Solution, config: MPCConfig) -> Solution:
-    """The best of a leading axis of solutions: feasible first, then the lowest objective
-    (cost plus any pedestrian penalty), then the least violation."""
-    st = sols.stats
-    ok = sols.status != BRAKE
-    feas = ok & (st.max_violation <= config.tol_feas)
-    score = jnp.where(feas, st.objective, jnp.inf)
-    viol = jnp.where(ok, st.max_violation, jnp.inf)
-    k = jnp.where(jnp.any(feas), jnp.argmin(score), jnp.argmin(viol))
-    return jax.tree_util.tree_map(lambda a: a[k], sols)
-
-
-def polishes(config: MPCConfig) -> bool:
-    return config.polish and scans_first_foot(config)
-
-
-def needs_polish(sol: Solution):
-    """A first pass that stopped at the cap with a feasible plan (status ``FEASIBLE``)."""
-    return sol.status == FEASIBLE
-
-
-def polish_start(sol: Solution) -> WarmStart:
-    """The second pass starts from the first pass's plan with zero multipliers."""
-    return WarmStart(sol.u, jax.tree_util.tree_map(jnp.zeros_like, sol.multipliers))
-
-
-def keep_better(first: Solution, second: Solution, config: MPCConfig) -> Solution:
-    """The better of the two passes (feasible first, then the lower objective; the first
-    on a tie); ``stats.iterations`` counts both passes' Newton steps."""
-    best = best_of(jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), first, second),
-                    config)
-    total = first.stats.iterations + second.stats.iterations
-    return best.replace(stats=best.stats.replace(iterations=total))
-
-
-def _polished(problem: MPCProblem, config: MPCConfig, sol: Solution) -> Solution:
-    """The second pass (``MPCConfig.polish``) of one problem: where the first stopped at the
-    cap with a feasible plan, solve again from that plan with ``u_f0`` boxed to the
-    pedestrian-feasible interval it lies in, and keep the better. A ``lax.cond`` (under
-    ``vmap`` both branches run, the second pass iterating only where it is needed); used
-    after two vmapped cold starts, one start takes :func:`_two_pass_solve`."""
-    need = needs_polish(sol)
-
-    def run():
-        again = _solve_from(problem, config, polish_start(sol), jnp.int32(0), polish=True,
-                            active=need)
-        return keep_better(sol, again, config)
-
-    return jax.lax.cond(need, run, lambda: sol)
-
-
-@partial(jax.jit, static_argnames=("config",))
-def _one_pass(problem: MPCProblem, config: MPCConfig, second, warm_start: WarmStart, active):
-    """One pass of :func:`_two_pass_solve` (``second``, traced: the second pass). A ``jit``
-    of its own so that the shape query and the loop body share one trace."""
-    return _solve_from(problem, config, warm_start, jnp.int32(0), polish=second, active=active)
-
-
-def _two_pass_solve(problem: MPCProblem, config: MPCConfig,
-                    warm_start: WarmStart | None) -> Solution:
-    """``MPCConfig.polish`` for one start: the first pass, then (where it stopped at the cap
-    with a feasible plan) the second, as the two iterations of one loop, so that the solver
-    is compiled once, not twice (the same passes as :func:`_polished`; a second copy of the
-    solver cost about 4 s of a 16 s first call at P = 30, 2026-12-18). Under ``vmap`` the
-    loop runs while any problem needs its next pass; the others wait at their result."""
-    if warm_start is None:  # cold start 0 is this warm start's first iterate
-        warm_start = WarmStart(cold_start(make_context(problem, config), config),
-                               zero_multipliers(problem, config))
-    warm_start = jax.tree_util.tree_map(lambda a: jnp.asarray(a, problem.x0.dtype), warm_start)
-    out = jax.eval_shape(_one_pass, problem, config, jnp.bool_(False), warm_start,
-                         jnp.bool_(True))
-    sols = jax.tree_util.tree_map(lambda a: jnp.zeros((2,) + a.shape, a.dtype), out)
-
-    def first_of(sols):
-        return jax.tree_util.tree_map(lambda a: a[0], sols)
-
-    def go_on(carry):  # the first pass, then the second where the first needs it
-        k, sols = carry
-        return (k == 0) | ((k == 1) & needs_polish(first_of(sols)))
-
-    def next_pass(carry):
-        k, sols = carry
-        ws = jax.tree_util.tree_map(lambda a, b: jnp.where(k == 0, a, b), warm_start,
-                                    polish_start(first_of(sols)))
-        sol = _one_pass(problem, config, k == 1, ws, go_on(carry))
-        return k + 1, jax.tree_util.tree_map(lambda all_, one: all_.at[k].set(one), sols, sol)
-
-    k, sols = jax.lax.while_loop(go_on, next_pass, (jnp.int32(0), sols))
-    both = keep_better(first_of(sols), jax.tree_util.tree_map(lambda a: a[1], sols), config)
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(k == 2, a, b), both, first_of(sols))
-
-
 class _Setup(NamedTuple):
     """What one solve fixes before iterating: the input box ``lb, ub (2N,)`` (``u_f0``
     pinned when no first step avoids every pedestrian), which pedestrian rows are in the
@@ -249,16 +131,23 @@ class _Setup(NamedTuple):
     grid_infeasible: jax.Array
 
 
-class _Ops(NamedTuple):
-    """The functions of one solve, closed over its problem and setup."""
+class ALSolver(NamedTuple):
+    """One solve's augmented-Lagrangian iteration, closed over its problem and setup
+    (:func:`al_solver`), in the shape :func:`zonojax.mpc._iterate.iterate` runs:
+    ``init(w0, lam0, done) -> state``, ``step(state) -> state`` (one projected-Newton
+    iteration), ``terminate(state) -> bool`` (converged, stalled, hopeless, non-finite or
+    at ``max_iter``), ``postprocess(state) -> Solution`` (the plan, its status and stats)."""
 
-    evaluate: object  # w -> _Eval
-    body: object  # _State -> _State, one Newton iteration
-    primal: object  # w -> (cost, g)
-    hard_violation: object  # g -> largest violation of the hard rows
+    init: Callable[..., _State]
+    step: Callable[[_State], _State]
+    terminate: Callable[[_State], jax.Array]
+    postprocess: Callable[[_State], Solution]
+    evaluate: Callable[[jax.Array], _Eval]  # w -> everything the step needs at w
+    primal: Callable  # w -> (cost, g)
+    hard_violation: Callable  # g -> largest violation of the hard rows
 
 
-def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
+def solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None,
                 start, scan: FootScan | None = None, polish: bool = False, active=None):
     """One solve; without a warm start from cold start number ``start`` (0: keep the
     speed and turn towards the goal, 1: all inputs zero). ``scan``: the first-foot grid
@@ -268,24 +157,21 @@ def _solve_from(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
     setup, st0 = start_state(problem, config, warm_start, start, scan, polish)
     if active is not None:
         st0 = st0._replace(done=st0.done | ~active)
-    body = make_ops(problem, config, setup).body
-    st = jax.lax.while_loop(lambda s: (~s.done) & (s.it < config.max_iter), body, st0)
-    return conclude(problem, config, setup, st)
+    solver = al_solver(problem, config, setup)
+    return solver.postprocess(iterate(solver, st0))
 
 
 def start_state(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | None, start,
            scan: FootScan | None = None, polish: bool = False) -> tuple[_Setup, _State]:
-    """The setup and the first iterate of one solve (see :func:`_solve_from`). ``polish``
+    """The setup and the first iterate of one solve (see :func:`solve_from`). ``polish``
     (the second pass; a bool, or traced, then both set-ups are compiled): scan ``u_f0``
     even where the start is feasible and move the ends of its box from the nearest
     infeasible values scanned to within 0.5 micrometre of the feasible interval's ends by
     bisection (:func:`tightened_scan`), so that the pedestrian rows hold inside it."""
-    dt = problem.x0.dtype
     ctx = make_context(problem, config)
     lb, ub = input_bounds(ctx, config)
     soft = config.ped_penalty is not None
     n_local = 2 * config.horizon + config.horizon * config.n_rows_ego
-    big = jnp.asarray(1e30, dt)
     w0, lam0 = initial_guess(ctx, config, warm_start, start, lb, ub)
     if soft:
         lam0 = lam0.at[n_local:].set(0.0)
@@ -330,18 +216,14 @@ def start_state(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
             coll_live = coll_live & ~grid_infeasible
 
     setup = _Setup(lb, ub, coll_live, grid_infeasible)
-    evaluate = make_ops(problem, config, setup).evaluate
-    st0 = _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
-                 it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
-                 stall=jnp.int32(0), done=grid_infeasible & keeps_distance(config),
-                 kkt=jnp.bool_(False),
-                 stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
-                 best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
-                 viol_age=jnp.int32(0))
+    st0 = al_solver(problem, config, setup).init(w0, lam0,
+                                                 grid_infeasible & keeps_distance(config))
     return setup, st0
 
 
-def make_ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
+def al_solver(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> ALSolver:
+    """The iteration of one solve of ``problem`` with the input box and live pedestrian rows
+    of ``setup`` (:func:`start_state`)."""
     n = config.horizon
     lip = config.lip
     dt = problem.x0.dtype
@@ -542,15 +424,35 @@ def make_ops(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> _Ops:
             pg=pg, best_w=best_w, best_viol=best_viol, best_f=best_f, lam_hat=lam_hat,
             ref_viol=ref_viol, viol_age=viol_age)
 
-    return _Ops(evaluate, body, primal, hard_violation)
+    def init(w0, lam0, done) -> _State:
+        """The first iterate: ``w0 (2N,)``, multipliers ``lam0 (m,)``; ``done`` (bool)
+        concludes at ``w0`` without iterating."""
+        return _State(w=w0, ev=evaluate(w0), lam=lam0, rho=jnp.asarray(config.rho0, dt),
+                      it=jnp.int32(0), inner=jnp.int32(0), outer=jnp.int32(0), prev_viol=big,
+                      stall=jnp.int32(0), done=done, kkt=jnp.bool_(False),
+                      stalled=jnp.bool_(False), radius=jnp.asarray(0.3, dt), pg=big,
+                      best_w=w0, best_viol=big, best_f=big, lam_hat=lam0, ref_viol=big,
+                      viol_age=jnp.int32(0))
+
+    def postprocess(st: _State) -> Solution:
+        return _conclude(problem, config, st, primal, hard_violation)
+
+    return ALSolver(init, body, partial(terminated, config), postprocess, evaluate, primal,
+                    hard_violation)
 
 
-def conclude(problem: MPCProblem, config: MPCConfig, setup: _Setup, st: _State) -> Solution:
+def terminated(config: MPCConfig, st: _State):
+    """Whether the solve at ``st`` is over: converged, stalled, hopeless, non-finite, or at
+    ``config.max_iter``."""
+    return st.done | (st.it >= config.max_iter)
+
+
+def _conclude(problem: MPCProblem, config: MPCConfig, st: _State, primal,
+              hard_violation) -> Solution:
     """The solution from the last iterate ``st`` of a solve (the best iterate kept if
     the last is worse; a braking plan if nothing finite was found)."""
     ctx = make_context(problem, config)
-    ops = make_ops(problem, config, setup)
-    hard_violation, primal, u_of = ops.hard_violation, ops.primal, lambda w: w.reshape(-1, 2)
+    u_of = lambda w: w.reshape(-1, 2)
     # the last iterate vs the best one kept
     f_last, g_last = st.ev.f, st.ev.g
     viol_last = hard_violation(g_last)
@@ -617,22 +519,3 @@ def _finish(ctx, config, problem, u, status, st, lam_hat, converged):
                     status=status, stats=stats)
 
 
-@partial(jax.jit, static_argnames=("config",))
-def _solve_jit(problem, config, warm_start):
-    return solve_impl(problem, config, warm_start)
-
-
-def solve(problem: MPCProblem, config: MPCConfig = MPCConfig(),
-          warm_start: WarmStart | None = None) -> Solution:
-    """Solve one ESN-MPC problem; one ``jit`` (compiled once per config and crowd size P).
-
-    Args:
-      problem: :class:`MPCProblem` (fixed maximum crowd ``P`` plus mask).
-      config: :class:`MPCConfig` (static).
-      warm_start: :class:`WarmStart` (e.g. ``shift_warm_start(previous)``) or ``None``
-        (cold start: keep the speed, turn towards the goal).
-    Returns:
-      :class:`Solution`; ``status`` is one of ``STATUS_NAMES`` (solved, feasible, infeasible,
-      brake_fallback, stalled, recovery).
-    """
-    return _solve_jit(problem, config, warm_start)

@@ -3,6 +3,7 @@ LIP-MPC-CV; ``_planners``: the social-force robot), planners and crowds by name
 (``_registry``), real-crowd replay (``_replay``), safety breakdowns (``_safety``) and the
 results figures (``_figures``)."""
 
+from zonojax.sim.evaluate._figures import frames_figure, results_figure, trial_gif
 from zonojax.sim.evaluate._loop import (
     CrowdModel,
     LoopState,
@@ -63,6 +64,7 @@ __all__ = [
     "crowd_from_scenario",
     "esn_mpc",
     "esn_mpc_config",
+    "frames_figure",
     "goal_tracker",
     "initial_state",
     "lip_mpc_cv",
@@ -73,10 +75,12 @@ __all__ = [
     "make_planner",
     "plan_info",
     "reset_batch",
+    "results_figure",
     "run_trials",
     "save_npz",
     "social_force_robot",
     "solve_times",
     "time_planner",
+    "trial_gif",
     "trial_keys",
 ]

@@ -325,3 +325,38 @@ def test_prediction_containment_without_pedestrian_slots():
     cont = SF.prediction_containment(res, None, None, CFG)
     assert cont["n"] == 0 and cont["counted"].shape == (1, t, k)
     assert not cont["counted"].any() and np.isnan(cont["miss_rate"])
+
+
+def test_first_contact_anatomy_on_hand_made_trajectories():
+    """Speeds, bearing and recovery run of first contacts against hand-computed values: a
+    standing robot facing +x met head-on by a pedestrian (bearing 0), and one facing +y
+    reached by a pedestrian from behind on its left (+135 degrees)."""
+    from types import SimpleNamespace
+
+    from zonojax.sim.evaluate import _safety as SF
+
+    robot = np.zeros((2, 4, 4))
+    robot[1, :, 3] = np.pi / 2
+    robot[1, :, 1] = [0.0, 0.0, 0.0, 0.1]  # the second robot creeps 0.1 m in its last step
+    peds = np.zeros((2, 4, 1, 2))
+    peds[0, :, 0, 0] = [2.4, 1.6, 0.8, 0.2]
+    peds[1, :, 0] = [[-2.0, -2.0], [-1.5, -1.5], [-1.0, -1.0], [-0.3, -0.3]]
+    status = np.array([[mpc.SOLVED, mpc.RECOVERY, mpc.RECOVERY],
+                       [mpc.RECOVERY, mpc.SOLVED, mpc.RECOVERY]])
+    traj = SimpleNamespace(robot=robot, ped_positions=peds, status=status,
+                           observed=np.ones((2, 3, 1), bool))
+    metrics = SimpleNamespace(collision=np.array([True, True]),
+                              first_contact_step=np.array([3, 3]),
+                              first_contact_ped=np.array([0, 0]),
+                              robot_caused_collision=np.array([False, False]))
+    rows = SF.first_contacts(SimpleNamespace(trajectory=traj, metrics=metrics,
+                                             observations=None))
+    a, b = rows
+    assert a["ped_speed"] == pytest.approx(0.6 / 0.4) and a["robot_speed"] == 0.0
+    assert a["bearing_deg"] == pytest.approx(0.0, abs=1e-9) and a["recovery_steps"] == 2
+    assert b["ped_speed"] == pytest.approx(np.hypot(0.7, 0.7) / 0.4)
+    assert b["robot_speed"] == pytest.approx(0.1 / 0.4)
+    assert b["bearing_deg"] == pytest.approx(135.0) and b["recovery_steps"] == 1
+    out = SF.contact_breakdown(rows, mpc.STATUS_NAMES)
+    assert (out["from_ahead"], out["from_side"], out["from_behind"]) == (1, 0, 1)
+    assert out["recovery_steps_median"] == 1.5 and out["status"] == {"recovery": 2}

@@ -15,7 +15,9 @@ observation and that input, without solving again.
 * :func:`first_contacts`: per trial with a collision, the first contact's state ``t``, the
   pedestrian, whether the robot caused it (:mod:`zonojax.sim.metrics`), the planner's status
   at step ``t - 1`` (the plan that led into the contact), whether the pedestrian was
-  observed then, and whether its position at ``t`` lay inside its predicted zonotope.
+  observed then, and whether its position at ``t`` lay inside its predicted zonotope; and
+  the contact's anatomy: both speeds over the last step, where the pedestrian was relative
+  to the robot's heading, and how many steps the planner had been in recovery.
 """
 
 from __future__ import annotations
@@ -100,8 +102,16 @@ def first_contacts(result, containment: dict | None = None) -> list[dict]:
     ``status`` (the planner's code at step ``step - 1``, or ``None`` at state 0),
     ``observed`` (bool or ``None``) and ``inside_prediction`` (bool, or ``None`` when the
     pedestrian was not observed then or no ``containment`` of :func:`prediction_containment`
-    is given)."""
+    is given). From state 1 on also ``ped_speed`` and ``robot_speed`` (m/s over the step
+    into the contact), ``bearing_deg`` (where the pedestrian was at ``step - 1`` seen from
+    the robot: 0 straight ahead along its heading, positive to its left, +-180 behind) and
+    ``recovery_steps`` (how many steps up to ``step - 1`` in a row ended ``recovery``)."""
+    from zonojax.data import DT
+    from zonojax.mpc import RECOVERY
+
     traj, m = result.trajectory, result.metrics
+    robot, peds = np.asarray(traj.robot), np.asarray(traj.ped_positions)
+    status = np.asarray(traj.status)
     out = []
     for i in np.flatnonzero(np.asarray(m.collision)):
         t = int(m.first_contact_step[i])
@@ -110,6 +120,18 @@ def first_contacts(result, containment: dict | None = None) -> list[dict]:
                "robot_caused": bool(m.robot_caused_collision[i]), "status": None,
                "observed": None, "inside_prediction": None}
         if t >= 1:
+            rel = peds[i, t - 1, j] - robot[i, t - 1, :2]
+            heading = robot[i, t - 1, 3]
+            ahead = np.cos(heading) * rel[0] + np.sin(heading) * rel[1]
+            left = np.cos(heading) * rel[1] - np.sin(heading) * rel[0]
+            run = 0
+            while run < t and status[i, t - 1 - run] == RECOVERY:
+                run += 1
+            row.update(ped_speed=float(np.linalg.norm(peds[i, t, j] - peds[i, t - 1, j]) / DT),
+                       robot_speed=float(np.linalg.norm(robot[i, t, :2] - robot[i, t - 1, :2])
+                                         / DT),
+                       bearing_deg=float(np.degrees(np.arctan2(left, ahead))),
+                       recovery_steps=run)
             row["status"] = int(traj.status[i, t - 1])
             row["observed"] = bool(traj.observed[i, t - 1, j])
             if containment is not None and result.observations is not None:
@@ -123,7 +145,10 @@ def first_contacts(result, containment: dict | None = None) -> list[dict]:
 
 def contact_breakdown(contacts: list[dict], status_names: dict) -> dict:
     """Counts over :func:`first_contacts`' rows: how many first contacts, robot-caused,
-    per planner status name, observed, inside the prediction."""
+    per planner status name, observed, inside the prediction; and over the contacts after
+    state 0, the median pedestrian and robot speeds (m/s) and recovery run (steps), and how
+    many pedestrians came from ahead (bearing within 60 degrees of the heading), the side or
+    behind (beyond 120 degrees)."""
     out = {"contacts": len(contacts),
            "robot_caused": sum(c["robot_caused"] for c in contacts),
            "at_start": sum(c["status"] is None for c in contacts),
@@ -134,4 +159,15 @@ def contact_breakdown(contacts: list[dict], status_names: dict) -> dict:
         if c["status"] is not None:
             name = status_names.get(c["status"], str(c["status"]))
             out["status"][name] = out["status"].get(name, 0) + 1
+    later = [c for c in contacts if c["status"] is not None]
+
+    def median(key):
+        return float(np.median([c[key] for c in later])) if later else None
+
+    bearing = np.abs([c["bearing_deg"] for c in later])
+    out.update(ped_speed_median=median("ped_speed"), robot_speed_median=median("robot_speed"),
+               recovery_steps_median=median("recovery_steps"),
+               from_ahead=int(np.sum(bearing < 60)),
+               from_side=int(np.sum((bearing >= 60) & (bearing <= 120))),
+               from_behind=int(np.sum(bearing > 120)))
     return out

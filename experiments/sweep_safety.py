@@ -9,7 +9,7 @@
 
 A variant is ``default`` (the shipped settings) or comma-separated ``name=value`` overrides
 of ``esn_mpc_config``'s arguments (``safety_distance``, ``prediction_inflation``,
-``clearance_growth``, ``recovery_horizon``, ``speed_inflation``).
+``clearance_growth``, ``recovery_horizon``, ``speed_inflation``, ``recovery_hysteresis``).
 """
 
 from __future__ import annotations

@@ -3,6 +3,8 @@ re-checked against the predicted zonotopes with zonojax.zonotope and a brute-for
 distance, the recovery plan against braking straight ahead, statuses that mean what they
 say, and a closed loop in which the robot walks around a pedestrian standing in its way."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -360,3 +362,27 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
     out = SF.contact_breakdown(rows, mpc.STATUS_NAMES)
     assert (out["from_ahead"], out["from_side"], out["from_behind"]) == (1, 0, 1)
     assert out["recovery_steps_median"] == 1.5 and out["status"] == {"recovery": 2}
+
+
+def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(nets):
+    """With a warm start and no plan that keeps d, ``recovery_hysteresis = h`` returns the
+    warm start's plan instead of the best candidate while that plan's clearance keys are
+    within h of the best's: a huge h returns the warm start (walking on into a pedestrian
+    standing 0.3 m ahead) itself, a tiny one the plan chosen without hysteresis (braking)."""
+    pp, ep = nets
+    v0 = 0.8
+    prob = mpc.make_problem([0.0, 0.0, v0, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp, ep,
+                            max_pedestrians=P)
+    lip = CFG.lip
+    wt = lip.omega * lip.step_time
+    keep_speed = float((np.cosh(wt) - 1.0) * v0 / (lip.omega * np.sinh(wt)))
+    walk_on = jnp.asarray([[keep_speed, 0.0]] * CFG.horizon)
+    warm = mpc.WarmStart(walk_on, mpc.zero_multipliers(prob, CFG))
+    plain = mpc.solve(prob, CFG, warm_start=warm)
+    assert int(plain.status) == mpc.RECOVERY
+    assert not np.allclose(np.asarray(plain.u), np.asarray(walk_on), atol=1e-3)
+    huge = mpc.solve(prob, dataclasses.replace(CFG, recovery_hysteresis=100.0), warm_start=warm)
+    assert int(huge.status) == mpc.RECOVERY
+    np.testing.assert_array_equal(np.asarray(huge.u), np.asarray(walk_on, huge.u.dtype))
+    tiny = mpc.solve(prob, dataclasses.replace(CFG, recovery_hysteresis=1e-6), warm_start=warm)
+    np.testing.assert_array_equal(np.asarray(tiny.u), np.asarray(plain.u))

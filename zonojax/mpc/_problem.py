@@ -82,6 +82,12 @@ class MPCConfig:
         aside from a pedestrian walking at the robot above backing away from it (which keeps
         the most clearance for a step or two, then loses it); ``zonojax navigate`` uses 10
         (4 s), docs/loop.md has the measured effect.
+      recovery_hysteresis: with a warm start (the previous plan shifted), the recovery
+        keeps following it while its clearance keys (the next step's and the later steps'
+        smallest spare clearance) are within this much (m) of the best candidate's, so that
+        consecutive recoveries do not alternate between turning left and right; 0 disables.
+        Applies only where the best candidate still loses clearance (else the cheapest plan
+        that keeps every row wins, as without it).
       ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);
         a number ``w`` = softened: the cost gets ``w * sum max(0, -margin)^2`` instead
         (the authors softened with a penalty of 100). Violations are reported either way.
@@ -146,6 +152,7 @@ class MPCConfig:
     clearance_growth: float = 0.0
     speed_inflation: float = 0.0
     recovery_horizon: int = 0
+    recovery_hysteresis: float = 0.0
     ped_penalty: float | None = None
     zonotope_index: int = 0
     max_iter: int = 50
@@ -200,6 +207,7 @@ class MPCConfig:
         real("clearance_growth", 0.0)
         real("prediction_inflation", 0.0)
         real("speed_inflation", 0.0)
+        real("recovery_hysteresis", 0.0)
         real("ped_penalty", 0.0, strict=True, optional=True)  # None: hard constraints
         for name in ("tol_feas", "tol_opt", "rho0"):
             real(name, 0.0, strict=True)

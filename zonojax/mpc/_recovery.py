@@ -65,7 +65,18 @@ def _recovery_steps(config: MPCConfig) -> int:
     return max(config.recovery_horizon, config.horizon)
 
 
-def recovery_candidates(ctx: Context, config: MPCConfig, u_best):
+def _held(ctx: Context, config: MPCConfig, u, m: int):
+    """``u (N, 2)`` over ``m >= N`` steps: beyond step ``N`` it holds its last speed and
+    heading."""
+    n, lip = config.horizon, config.lip
+    if m == n:
+        return u
+    v_n = rollout(lip, ctx.x0, u)[-1, 2]
+    hold = jnp.stack([jnp.clip(steady_foot(lip, v_n), *lip.u_f_bounds), jnp.zeros_like(v_n)])
+    return jnp.concatenate([u, jnp.broadcast_to(hold, (m - n, 2))], axis=0)
+
+
+def recovery_candidates(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     """Plans ``(S, T, M, 2)`` tried when no plan keeps the safety distance, over the
     recovery horizon ``M = max(recovery_horizon, horizon)`` (the first ``N`` steps are the
     plan); each row ``s`` shares its first foot placement, so its pedestrian predictions.
@@ -78,9 +89,10 @@ def recovery_candidates(ctx: Context, config: MPCConfig, u_best):
       the heading has changed by 45 or 90 degrees (or pause one step, straight), then walk
       straight at 0.5 or 1 m/s (the way past a pedestrian the robot stands beside).
     * ``u_best`` (the solver's least-violating plan, repeated ``T`` times; beyond step
-      ``N`` it holds its last speed and heading).
+      ``N`` it holds its last speed and heading), and ``u_prev`` likewise where given (the
+      previous plan shifted: :func:`recovery_plan`'s hysteresis), as the last row.
     """
-    lip, n, m = config.lip, config.horizon, _recovery_steps(config)
+    lip, m = config.lip, _recovery_steps(config)
     v0 = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
     rate = lip.u_dtheta_bounds[1]
     lo_v, hi_v = lip.v_bounds
@@ -109,14 +121,10 @@ def recovery_candidates(ctx: Context, config: MPCConfig, u_best):
                                          + [target(sp)] * (m - min(m, spot_steps(f)))),
             lambda f: np.where(np.arange(m) < spot_steps(f), np.sign(f) * rate, 0.0)))
     plans = jnp.clip(jnp.stack(rows), lip.u_lower, lip.u_upper)
-    u_best = u_best.astype(plans.dtype)
-    if m > n:  # hold the plan's last speed and heading
-        v_n = rollout(lip, ctx.x0, u_best)[-1, 2]
-        hold = jnp.stack([jnp.clip(steady_foot(lip, v_n), *lip.u_f_bounds),
-                          jnp.zeros_like(v_n)])
-        u_best = jnp.concatenate([u_best, jnp.broadcast_to(hold, (m - n, 2))], axis=0)
-    best = jnp.broadcast_to(u_best, (1, len(_RECOVERY_TURNS), m, 2))
-    return jnp.concatenate([plans, best], axis=0)
+    extra = [u_best] if u_prev is None else [u_best, u_prev]
+    extra = [jnp.broadcast_to(_held(ctx, config, u.astype(plans.dtype), m),
+                              (1, len(_RECOVERY_TURNS), m, 2)) for u in extra]
+    return jnp.concatenate([plans, *extra], axis=0)
 
 
 def _extended(geo: Geometry, m: int) -> Geometry:
@@ -135,7 +143,7 @@ def _extended(geo: Geometry, m: int) -> Geometry:
     return geo._replace(ped_center=jnp.concatenate([c, more], axis=1), ped_gens=gens)
 
 
-def recovery_plan(ctx: Context, config: MPCConfig, u_best):
+def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     """The recovery plan ``(N, 2)``: the first ``N`` steps of the
     :func:`recovery_candidates` plan (``M`` steps, ``M = max(recovery_horizon, horizon)``)
     that keeps the velocity bounds and loses the least clearance, scored against the
@@ -151,8 +159,14 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best):
     clipped at 0 where met (so among candidates that keep every row the cheapest wins,
     i.e. progress): the next step's smallest spare clearance, then the smallest over the
     later steps, then the total shortfall over every step and pedestrian, then the lowest
-    cost of the whole ``M``-step rollout."""
-    plans = recovery_candidates(ctx, config, u_best)  # (S, T, M, 2)
+    cost of the whole ``M``-step rollout.
+
+    With ``MPCConfig.recovery_hysteresis = h > 0`` and ``u_prev`` (the previous plan
+    shifted, ``(N, 2)``), that plan is a candidate too, and it is returned instead of the
+    best one while the best loses clearance and ``u_prev``'s first two keys are within ``h``
+    of the best's: consecutive recoveries then follow one escape instead of alternating."""
+    hyst = u_prev is not None and config.recovery_hysteresis > 0
+    plans = recovery_candidates(ctx, config, u_best, u_prev if hyst else None)  # (S, T, M, 2)
     n, m = config.horizon, _recovery_steps(config)
     live = ctx.mask[:, None] > 0
     lip = config.lip
@@ -188,10 +202,17 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best):
     # candidates that keep a row set (the iterations may have failed on the others, the
     # ESN containment, say) count as equal there: among plans that keep every pedestrian
     # row the cheapest wins, i.e. progress
+    first, worst = (jnp.where(key >= -config.tol_feas, 0.0, key) for key in (first, worst))
     tie = jnp.ones_like(worst, bool)
     for key in (first, worst, short):
         key = jnp.where(key >= -config.tol_feas, 0.0, key)
         key = jnp.where(tie, key, -jnp.inf)
         tie = tie & (key >= jnp.max(key) - 1e-6)
     k = jnp.argmin(jnp.where(tie & jnp.isfinite(cost), cost, jnp.inf))
+    if hyst:
+        p = first.shape[0] - 1  # u_prev's row (every turn of it the same plan)
+        h = config.recovery_hysteresis
+        losing = (first[k] < 0.0) | (worst[k] < 0.0)
+        close = (first[p] >= first[k] - h) & (worst[p] >= worst[k] - h)
+        k = jnp.where(losing & close & jnp.isfinite(cost[p]), p, k)
     return plans.reshape(-1, m, 2)[k, :n]

@@ -129,6 +129,7 @@ class _Setup(NamedTuple):
     ub: jax.Array
     coll_live: jax.Array
     grid_infeasible: jax.Array
+    u_prev: jax.Array | None = None  # (N, 2) the warm start's plan (None: a cold start)
 
 
 class ALSolver(NamedTuple):
@@ -215,7 +216,8 @@ def start_state(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
             ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_hi[start]))
             coll_live = coll_live & ~grid_infeasible
 
-    setup = _Setup(lb, ub, coll_live, grid_infeasible)
+    u_prev = None if warm_start is None else jnp.asarray(warm_start.u, ctx.x0.dtype)
+    setup = _Setup(lb, ub, coll_live, grid_infeasible, u_prev)
     st0 = al_solver(problem, config, setup).init(w0, lam0,
                                                  grid_infeasible & keeps_distance(config))
     return setup, st0
@@ -231,7 +233,7 @@ def al_solver(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> ALSolver
     p_max = problem.max_pedestrians
     n_vel, n_cont = 2 * n, n * config.n_rows_ego
     m = n_vel + n_cont + p_max * n
-    lb, ub, coll_live, grid_infeasible = setup
+    lb, ub, coll_live, grid_infeasible, _ = setup
     soft = config.ped_penalty is not None
     is_coll = jnp.arange(m) >= n_vel + n_cont
     hard = ~is_coll if soft else jnp.ones((m,), bool)
@@ -435,7 +437,7 @@ def al_solver(problem: MPCProblem, config: MPCConfig, setup: _Setup) -> ALSolver
                       viol_age=jnp.int32(0))
 
     def postprocess(st: _State) -> Solution:
-        return _conclude(problem, config, st, primal, hard_violation)
+        return _conclude(problem, config, st, primal, hard_violation, setup.u_prev)
 
     return ALSolver(init, body, partial(terminated, config), postprocess, evaluate, primal,
                     hard_violation)
@@ -448,7 +450,7 @@ def terminated(config: MPCConfig, st: _State):
 
 
 def _conclude(problem: MPCProblem, config: MPCConfig, st: _State, primal,
-              hard_violation) -> Solution:
+              hard_violation, u_prev=None) -> Solution:
     """The solution from the last iterate ``st`` of a solve (the best iterate kept if
     the last is worse; a braking plan if nothing finite was found)."""
     ctx = make_context(problem, config)
@@ -479,7 +481,7 @@ def _conclude(problem: MPCProblem, config: MPCConfig, st: _State, primal,
         recover = (status == INFEASIBLE) & (ped_viol > config.tol_feas)
 
         def recovered():
-            u = recovery_plan(ctx, config, u_fin)
+            u = recovery_plan(ctx, config, u_fin, u_prev)
             # a candidate can satisfy every row where the iterations found none: a plan
             # that keeps d, not a recovery
             return u, hard_violation(primal(u.reshape(-1))[1]) <= config.tol_feas

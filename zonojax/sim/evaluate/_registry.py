@@ -16,6 +16,9 @@ RECOVERY_HORIZON = 10
 # s: pedestrian k's rows need a further SPEED_INFLATION * (its observed speed)
 # (MPCConfig.speed_inflation): docs/loop.md
 SPEED_INFLATION = 0.0
+# m: a recovery keeps following the previous plan while it is within this much of the best
+# candidate (MPCConfig.recovery_hysteresis): docs/loop.md
+RECOVERY_HYSTERESIS = 0.0
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
@@ -24,7 +27,8 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
                  clearance_growth: float = CLEARANCE_GROWTH,
                  prediction_inflation: float = PREDICTION_INFLATION,
                  recovery_horizon: int = RECOVERY_HORIZON,
-                 speed_inflation: float = SPEED_INFLATION):
+                 speed_inflation: float = SPEED_INFLATION,
+                 recovery_hysteresis: float = RECOVERY_HYSTERESIS):
     """A planner by name. ``safety_distance`` / ``ped_penalty`` / ``safety_margin`` go to
     ESN-MPC's :class:`zonojax.mpc.MPCConfig`: by default the pedestrian rows keep
     Definition 1's ``d = 0.5`` m between the planned positions and the predicted zonotopes,
@@ -45,7 +49,8 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         ppn = load_pretrained("ppn", holdout)
         esn = load_pretrained("esn", holdout)
         cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
-                             prediction_inflation, recovery_horizon, speed_inflation)
+                             prediction_inflation, recovery_horizon, speed_inflation,
+                             recovery_hysteresis)
         coupled = name == "esn_mpc"
         return esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
                        lanes=lanes if coupled else None)
@@ -57,10 +62,11 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                    clearance_growth: float = CLEARANCE_GROWTH,
                    prediction_inflation: float = PREDICTION_INFLATION,
                    recovery_horizon: int = RECOVERY_HORIZON,
-                   speed_inflation: float = SPEED_INFLATION):
+                   speed_inflation: float = SPEED_INFLATION,
+                   recovery_hysteresis: float = RECOVERY_HYSTERESIS):
     """The :class:`zonojax.mpc.MPCConfig` of :func:`make_planner`'s ESN-MPC planners
     (``clearance_growth``, ``prediction_inflation``, ``recovery_horizon`` and
-    ``speed_inflation`` only with a ``safety_distance``)."""
+    ``speed_inflation`` and ``recovery_hysteresis`` only with a ``safety_distance``)."""
     from zonojax import mpc
 
     keeps = safety_distance is not None
@@ -69,7 +75,8 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                          clearance_growth=clearance_growth if keeps else 0.0,
                          prediction_inflation=prediction_inflation if keeps else 0.0,
                          recovery_horizon=recovery_horizon if keeps else 0,
-                         speed_inflation=speed_inflation if keeps else 0.0)
+                         speed_inflation=speed_inflation if keeps else 0.0,
+                         recovery_hysteresis=recovery_hysteresis if keeps else 0.0)
 
 
 def make_crowd(name: str, holdout: str = "univ"):

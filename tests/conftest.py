@@ -73,6 +73,24 @@ def pytest_unconfigure(config):
         os.environ.pop(_CACHE_ENV, None)
 
 
+_TRACES = [0]
+
+
+def _count_trace(name, _duration, **_kw):
+    if name == "/jax/core/compile/jaxpr_trace_duration":
+        _TRACES[0] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_count_trace)
+
+
+@pytest.fixture
+def trace_count():
+    """A function returning how many programs JAX has traced in this process so far (every
+    ``jit`` cache miss traces once): equal counts around a call mean it recompiled nothing."""
+    return lambda: _TRACES[0]
+
+
 @pytest.fixture(autouse=True)
 def _keep_memory_maps_below_the_limit():
     yield

@@ -72,3 +72,19 @@ def test_a_folder_set_by_the_user_is_used_and_kept(tmp_path):
 def test_the_cache_can_be_turned_off(tmp_path):
     seen = _inner_session(tmp_path, {"ZONOJAX_TEST_COMPILE_CACHE": "0"})
     assert seen["env"] is None and seen["config"] is None
+
+
+def test_trace_count_sees_every_retrace(trace_count):
+    """The ``trace_count`` fixture the no-recompilation tests use: a repeated call traces
+    nothing, a new shape traces once."""
+    import jax
+    import jax.numpy as jnp
+
+    f = jax.jit(lambda x: x * 2.0 + 1.0)
+    x3, x4 = jnp.ones(3), jnp.ones(4)  # (creating them traces too)
+    f(x3)
+    before = trace_count()
+    f(x3)
+    assert trace_count() == before
+    f(x4)
+    assert trace_count() == before + 1

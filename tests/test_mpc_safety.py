@@ -13,7 +13,6 @@ import pytest
 from zonojax import mpc
 from zonojax import zonotope as zt
 from zonojax.mpc import _nlp as NLP
-from zonojax.mpc import _passes as S
 from zonojax.sim import crowds
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
@@ -175,7 +174,7 @@ def test_recovery_keeps_at_least_the_clearance_of_braking(nets):
         assert np.all(np.isfinite(np.asarray(sol.u)))
 
 
-def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets):
+def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets, trace_count):
     probs = _problems(nets)[:4]
     batch = mpc.stack_problems(probs)
     sols = mpc.solve_batch(batch, CFG)
@@ -188,10 +187,11 @@ def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets):
         assert (int(one.status) in keeps) == (int(sols.status[i]) in keeps)
         np.testing.assert_allclose(np.asarray(one.u[:2, 0]), np.asarray(sols.u[i, :2, 0]),
                                    atol=5e-3)
-    before = S._solve_jit._cache_size()
-    mpc.solve(mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 0.0], np.zeros((0, 8, 2)), *nets,
-                               max_pedestrians=P), CFG)
-    assert S._solve_jit._cache_size() == before  # a different crowd size, same program
+    empty = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 0.0], np.zeros((0, 8, 2)), *nets,
+                             max_pedestrians=P)
+    before = trace_count()
+    mpc.solve(empty, CFG)
+    assert trace_count() == before  # a different crowd size, same program
 
 
 def test_statuses_are_named_and_solved_means_stationary(nets):
@@ -287,13 +287,12 @@ def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run)
     observation and applied u_f0; it equals the zonotope of a fresh solve (planner.draw) on
     the same observation and warm start, and its margins are zonojax.zonotope's."""
     from zonojax.models import load_pretrained
-    from zonojax.sim.evaluate import _safety as SF
-    from zonojax.sim.evaluate._registry import esn_mpc_config
+    from zonojax.sim.evaluate import esn_mpc_config
 
     planner, res = standing_run
     cfg = esn_mpc_config()
     ppn, esn = load_pretrained("ppn", "univ"), load_pretrained("esn", "univ")
-    cont = SF.prediction_containment(res, ppn, esn, cfg)
+    cont = V.prediction_containment(res, ppn, esn, cfg)
     tr = res.trajectory
     assert cont["n"] == int(np.sum(np.asarray(res.observations.ped_mask)
                                    & np.asarray(tr.active)[:, :, None]))
@@ -306,8 +305,8 @@ def test_prediction_containment_matches_the_planners_own_zonotopes(standing_run)
         assert abs(float(cont["margin"][0, t, 0]) - want) < 1e-4
     assert 0.0 <= cont["miss_rate"] <= 1.0 and cont["miss_rate_inflated"] <= cont["miss_rate"]
     # no collision here, so no first contact; the breakdown counts nothing
-    rows = SF.first_contacts(res, cont)
-    assert rows == [] and SF.contact_breakdown(rows, mpc.STATUS_NAMES)["contacts"] == 0
+    rows = V.first_contacts(res, cont)
+    assert rows == [] and V.contact_breakdown(rows, mpc.STATUS_NAMES)["contacts"] == 0
 
 
 def test_prediction_containment_without_pedestrian_slots():
@@ -315,7 +314,6 @@ def test_prediction_containment_without_pedestrian_slots():
     evaluating any network."""
     from types import SimpleNamespace
 
-    from zonojax.sim.evaluate import _safety as SF
 
     t, k = 5, 3
     traj = SimpleNamespace(ped_positions=np.zeros((1, t + 1, 0, 2)),
@@ -324,7 +322,7 @@ def test_prediction_containment_without_pedestrian_slots():
     obs = SimpleNamespace(ped_mask=np.zeros((1, t, k), bool),
                           ped_index=np.zeros((1, t, k), np.int32))
     res = SimpleNamespace(observations=obs, trajectory=traj)
-    cont = SF.prediction_containment(res, None, None, CFG)
+    cont = V.prediction_containment(res, None, None, CFG)
     assert cont["n"] == 0 and cont["counted"].shape == (1, t, k)
     assert not cont["counted"].any() and np.isnan(cont["miss_rate"])
 
@@ -335,7 +333,6 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
     reached by a pedestrian from behind on its left (+135 degrees)."""
     from types import SimpleNamespace
 
-    from zonojax.sim.evaluate import _safety as SF
 
     robot = np.zeros((2, 4, 4))
     robot[1, :, 3] = np.pi / 2
@@ -351,7 +348,7 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
                               first_contact_step=np.array([3, 3]),
                               first_contact_ped=np.array([0, 0]),
                               robot_caused_collision=np.array([False, False]))
-    rows = SF.first_contacts(SimpleNamespace(trajectory=traj, metrics=metrics,
+    rows = V.first_contacts(SimpleNamespace(trajectory=traj, metrics=metrics,
                                              observations=None))
     a, b = rows
     assert a["ped_speed"] == pytest.approx(0.6 / 0.4) and a["robot_speed"] == 0.0
@@ -359,7 +356,7 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
     assert b["ped_speed"] == pytest.approx(np.hypot(0.7, 0.7) / 0.4)
     assert b["robot_speed"] == pytest.approx(0.1 / 0.4)
     assert b["bearing_deg"] == pytest.approx(135.0) and b["recovery_steps"] == 1
-    out = SF.contact_breakdown(rows, mpc.STATUS_NAMES)
+    out = V.contact_breakdown(rows, mpc.STATUS_NAMES)
     assert (out["from_ahead"], out["from_side"], out["from_behind"]) == (1, 0, 1)
     assert out["recovery_steps_median"] == 1.5 and out["status"] == {"recovery": 2}
 
@@ -386,3 +383,31 @@ def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(nets):
     np.testing.assert_array_equal(np.asarray(huge.u), np.asarray(walk_on, huge.u.dtype))
     tiny = mpc.solve(prob, dataclasses.replace(CFG, recovery_hysteresis=1e-6), warm_start=warm)
     np.testing.assert_array_equal(np.asarray(tiny.u), np.asarray(plain.u))
+
+
+def test_recovery_brings_a_speed_outside_the_bounds_back(nets):
+    """A least-violating plan may leave the robot up to 0.02 m/s outside the velocity
+    bounds (the first step's slack), and a LIP speed beyond what one foot placement can
+    recover grows without bound. From such speeds, with no plan that keeps d (a pedestrian
+    standing 0.3 m ahead), the recovery plan's speeds are back within the bounds after one
+    step where one step can reach them; from -0.479 m/s, which it cannot, the first step
+    takes the most recovering foot placement (closed form computed here) and the speeds
+    rise back into the bounds."""
+    pp, ep = nets
+    lip = CFG.lip
+    wt = lip.omega * lip.step_time
+    c, k = np.cosh(wt), lip.omega * np.sinh(wt)
+    cfg = dataclasses.replace(CFG, recovery_horizon=10)
+    lo, hi = lip.v_bounds
+    for v0 in (1.02, 1.05, -0.12, -0.479):
+        prob = mpc.make_problem([0.0, 0.0, v0, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp,
+                                ep, max_pedestrians=P)
+        sol = mpc.solve(prob, cfg)
+        assert int(sol.status) == mpc.RECOVERY
+        v = np.asarray(sol.x[1:, 2], float)
+        slowest, fastest = c * v0 - k * lip.u_f_bounds[1], c * v0 - k * lip.u_f_bounds[0]
+        if slowest <= hi and fastest >= lo:  # one step can reach the bounds
+            assert np.all((v >= lo - 1e-3) & (v <= hi + 1e-3)), (v0, v)
+        else:
+            assert fastest < lo and v[0] == pytest.approx(fastest, abs=1e-4)
+            assert np.all(np.diff(v) >= -1e-6) and v[-1] >= lo - 1e-3, (v0, v)

@@ -14,7 +14,6 @@ from zonojax.models import esn_predict, ppn_predict
 from zonojax.mpc import _batch as B
 from zonojax.mpc import _first_foot as FF
 from zonojax.mpc import _nlp as NLP
-from zonojax.mpc import _passes as S
 
 # Pedestrian slots: the same as the fixed 10-pedestrian scenarios of test_mpc_reference.py
 # and the scenario of test_mpc_cli.py, so that the default-config programs compile once in
@@ -156,12 +155,12 @@ def test_kkt_residual_small_on_easy_problem(nets):
     assert float(jnp.max(g)) <= 1e-4
 
 
-def test_no_recompilation_across_crowd_sizes(problems):
+def test_no_recompilation_across_crowd_sizes(problems, trace_count):
     mpc.solve(problems[0], CFG)
-    before = S._solve_jit._cache_size()
+    before = trace_count()
     for prob in problems[1:]:
         mpc.solve(prob, CFG)
-    assert S._solve_jit._cache_size() == before
+    assert trace_count() == before
 
 
 def test_vmap_no_nan_on_edge_cases(nets):

@@ -64,6 +64,11 @@ def register(sub) -> None:
                    help="ESN-MPC keeping d: each pedestrian needs a further this many seconds "
                         "of its observed walk (MPCConfig.speed_inflation; default "
                         "zonojax.sim.evaluate.SPEED_INFLATION, docs/loop.md)")
+    p.add_argument("--recovery-hysteresis", type=float, default=None,
+                   help="ESN-MPC keeping d: a recovery keeps following the previous plan "
+                        "while it is within this many metres of the best candidate "
+                        "(MPCConfig.recovery_hysteresis; default "
+                        "zonojax.sim.evaluate.RECOVERY_HYSTERESIS, docs/loop.md)")
     p.add_argument("--safety-distance", type=float, default=0.5,
                    help="d (m): a collision is a centre distance below it, and ESN-MPC keeps "
                         "it from the predicted zonotopes (unless --paper-constraints)")
@@ -153,6 +158,12 @@ def run(args) -> int:
         args.speed_inflation = SPEED_INFLATION
     if not (math.isfinite(args.speed_inflation) and args.speed_inflation >= 0):
         raise ValueError("--speed-inflation must be a finite number >= 0 (seconds)")
+    if args.recovery_hysteresis is None:
+        from zonojax.sim.evaluate import RECOVERY_HYSTERESIS
+
+        args.recovery_hysteresis = RECOVERY_HYSTERESIS
+    if not (math.isfinite(args.recovery_hysteresis) and args.recovery_hysteresis >= 0):
+        raise ValueError("--recovery-hysteresis must be a finite number >= 0 (m)")
     # the distance the ESN-MPC planner keeps (None: the paper's rows)
     args.plan_distance = None if args.paper_constraints else args.safety_distance
     if args.replay is not None:
@@ -180,7 +191,8 @@ def run(args) -> int:
         for pl_name in planners:
             planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
                                    args.safety_margin, lanes, args.plan_distance,
-                                   speed_inflation=args.speed_inflation)
+                                   speed_inflation=args.speed_inflation,
+                                   recovery_hysteresis=args.recovery_hysteresis)
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -237,7 +249,8 @@ def run(args) -> int:
                                                      "steps", "holdout", "capacity",
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin", "paper_constraints",
-                                                     "plan_distance", "speed_inflation")},
+                                                     "plan_distance", "speed_inflation",
+                                                     "recovery_hysteresis")},
            "planners": planners, "machine": machine_info(), "total_s": total}
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
@@ -255,12 +268,12 @@ def _safety(args, res, holdout=None) -> dict:
     """ESN-MPC's prediction containment and first-contact breakdown for the JSON."""
     from zonojax.models import load_pretrained
     from zonojax.mpc import STATUS_NAMES
-    from zonojax.sim.evaluate import _safety as S
-    from zonojax.sim.evaluate import esn_mpc_config
+    from zonojax.sim import evaluate as S
 
     h = holdout or args.holdout
-    cfg = esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
-                         speed_inflation=args.speed_inflation)
+    cfg = S.esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
+                           speed_inflation=args.speed_inflation,
+                           recovery_hysteresis=args.recovery_hysteresis)
     cont = S.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
                                     cfg)
     contacts = S.first_contacts(res, cont)
@@ -274,7 +287,7 @@ def _safety(args, res, holdout=None) -> dict:
 def _figures(args, groups, fig_runs, planners) -> None:
     import numpy as np
 
-    from zonojax.sim.evaluate import _figures as F
+    from zonojax.sim import evaluate as F
 
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "results.png")
@@ -324,7 +337,7 @@ def _write_json(path, obj) -> None:
 def run_replay(args) -> int:
     from zonojax.data import read_scene, split_files
     from zonojax.sim import env as E
-    from zonojax.sim.evaluate import _replay as R
+    from zonojax.sim import evaluate as R
 
     scenes = args.replay or ["univ"]
     if "all" in scenes:
@@ -358,7 +371,8 @@ def run_replay(args) -> int:
                 # the weights trained without h
                 planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
                                        args.safety_margin, _lanes(args), args.plan_distance,
-                                       speed_inflation=args.speed_inflation)
+                                       speed_inflation=args.speed_inflation,
+                                       recovery_hysteresis=args.recovery_hysteresis)
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
                 rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,

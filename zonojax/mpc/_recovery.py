@@ -93,7 +93,10 @@ def recovery_candidates(ctx: Context, config: MPCConfig, u_best, u_prev=None):
       previous plan shifted: :func:`recovery_plan`'s hysteresis), as the last row.
     """
     lip, m = config.lip, _recovery_steps(config)
-    v0 = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
+    # the plans start from the robot's actual speed, which a least-violating plan may have
+    # left up to V_SLACK outside the bounds; "keep the current speed" keeps it clipped to them
+    v_now = jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0)
+    v0 = jnp.clip(v_now, *lip.v_bounds)
     rate = lip.u_dtheta_bounds[1]
     lo_v, hi_v = lip.v_bounds
 
@@ -113,11 +116,11 @@ def recovery_candidates(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     def spot_steps(f):  # steps turned on the spot: 90 degrees (f = +-1), 45 (+-0.5), pause
         return 1 if f == 0 else max(1, round(abs(f) * _RECOVERY_MAX_TURN / rate))
 
-    rows = [row(lambda f, sp=sp: _speed_plan(lip, v0, [target(sp)] * m), walk_turn)
+    rows = [row(lambda f, sp=sp: _speed_plan(lip, v_now, [target(sp)] * m), walk_turn)
             for sp in _RECOVERY_SPEEDS]
     for sp in _RECOVERY_TURN_FIRST_SPEEDS:
         rows.append(row(
-            lambda f, sp=sp: _speed_plan(lip, v0, [0.0] * min(m, spot_steps(f))
+            lambda f, sp=sp: _speed_plan(lip, v_now, [0.0] * min(m, spot_steps(f))
                                          + [target(sp)] * (m - min(m, spot_steps(f)))),
             lambda f: np.where(np.arange(m) < spot_steps(f), np.sign(f) * rate, 0.0)))
     plans = jnp.clip(jnp.stack(rows), lip.u_lower, lip.u_upper)
@@ -157,9 +160,12 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     taken) must keep ``safety_distance - 0.05`` m: the inflation may be spent there, and the
     slack stops a robot a few mm too close from pausing forever. Keys, lexicographic, each
     clipped at 0 where met (so among candidates that keep every row the cheapest wins,
-    i.e. progress): the next step's smallest spare clearance, then the smallest over the
-    later steps, then the total shortfall over every step and pedestrian, then the lowest
-    cost of the whole ``M``-step rollout.
+    i.e. progress): the total excess of the planned speeds over the velocity bounds (every
+    candidate starts from the robot's actual speed, so one outside the bounds takes the
+    plan that brings it back fastest), the next step's smallest spare clearance (a plan
+    outside the velocity bounds has none), then the smallest over the later steps, then the
+    total shortfall over every step and pedestrian, then the lowest cost of the whole
+    ``M``-step rollout.
 
     With ``MPCConfig.recovery_hysteresis = h > 0`` and ``u_prev`` (the previous plan
     shifted, ``(N, 2)``), that plan is a candidate too, and it is returned instead of the
@@ -191,20 +197,25 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         # the closed-form rollout's roundoff over M steps reaches ~1e-4 m/s in float32:
         # a speed held at a bound is within it
         v, tol = xs[1:, 2], max(config.tol_feas, _RECOVERY_V_TOL)
-        v_ok = jnp.all((v <= lip.v_bounds[1] + tol) & (v >= lip.v_bounds[0] - tol))
+        excess = jnp.maximum(v - lip.v_bounds[1] - tol, 0.0) + jnp.maximum(
+            lip.v_bounds[0] - tol - v, 0.0)
+        v_ok = jnp.all(excess <= 0.0)
         first = jnp.where(v_ok, jnp.min(spare[:, 0], initial=jnp.inf), -jnp.inf)
         worst = jnp.where(v_ok, jnp.min(spare[:, 1:], initial=jnp.inf), -jnp.inf)
-        return first, worst, shortfall, terminal_cost(ctx, config, xs)
+        return -jnp.sum(excess), first, worst, shortfall, terminal_cost(ctx, config, xs)
 
     geos = jax.vmap(lambda u: _extended(geometry(ctx, config, u[0, 0, 0]), m))(plans)
-    first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
+    speed, first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
         lambda g, us: jax.vmap(lambda u: score(g, u))(us))(geos, plans))
     # candidates that keep a row set (the iterations may have failed on the others, the
     # ESN containment, say) count as equal there: among plans that keep every pedestrian
-    # row the cheapest wins, i.e. progress
+    # row the cheapest wins, i.e. progress. First of all the velocity bounds: a robot
+    # outside them (up to V_SLACK after a least-violating plan, or further after a crowd
+    # left it no plan) takes the candidate that brings its speed back the most, since a LIP
+    # speed left beyond what one foot placement can recover grows without bound
     first, worst = (jnp.where(key >= -config.tol_feas, 0.0, key) for key in (first, worst))
     tie = jnp.ones_like(worst, bool)
-    for key in (first, worst, short):
+    for key in (speed, first, worst, short):
         key = jnp.where(key >= -config.tol_feas, 0.0, key)
         key = jnp.where(tie, key, -jnp.inf)
         tie = tie & (key >= jnp.max(key) - 1e-6)

@@ -362,25 +362,33 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
 
 
 def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(nets):
-    """With a warm start and no plan that keeps d, ``recovery_hysteresis = h`` returns the
-    warm start's plan instead of the best candidate while that plan's clearance keys are
-    within h of the best's: a huge h returns the warm start (walking on into a pedestrian
-    standing 0.3 m ahead) itself, a tiny one the plan chosen without hysteresis (braking)."""
+    """With a warm start and no plan that keeps d (a pedestrian standing 0.3 m ahead),
+    ``recovery_hysteresis = h`` returns the warm start's plan instead of the best candidate
+    while its next step is the best's and its later steps lose at most h more clearance: a
+    warm start that takes the recovery's own first step and then walks on into the
+    pedestrian is returned with a huge h, and with a tiny h the plan chosen without
+    hysteresis is."""
     pp, ep = nets
     v0 = 0.8
     prob = mpc.make_problem([0.0, 0.0, v0, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp, ep,
                             max_pedestrians=P)
+    best = np.asarray(mpc.solve(prob, CFG).u)
     lip = CFG.lip
     wt = lip.omega * lip.step_time
-    keep_speed = float((np.cosh(wt) - 1.0) * v0 / (lip.omega * np.sinh(wt)))
-    walk_on = jnp.asarray([[keep_speed, 0.0]] * CFG.horizon)
-    warm = mpc.WarmStart(walk_on, mpc.zero_multipliers(prob, CFG))
+    c, k = np.cosh(wt), lip.omega * np.sinh(wt)
+    v, feet = c * v0 - k * float(best[0, 0]), []
+    for _ in range(CFG.horizon - 1):  # then walk on towards 0.5 m/s, straight ahead
+        feet.append(float(np.clip((c * v - 0.5) / k, *lip.u_f_bounds)))
+        v = c * v - k * feet[-1]
+    prev = jnp.asarray(np.concatenate([best[:1], [[f, 0.0] for f in feet]]), jnp.float32)
+    warm = mpc.WarmStart(prev, mpc.zero_multipliers(prob, CFG))
     plain = mpc.solve(prob, CFG, warm_start=warm)
     assert int(plain.status) == mpc.RECOVERY
-    assert not np.allclose(np.asarray(plain.u), np.asarray(walk_on), atol=1e-3)
+    np.testing.assert_array_equal(np.asarray(plain.u[0]), best[0])  # the same first step
+    assert not np.allclose(np.asarray(plain.u), np.asarray(prev), atol=1e-3)
     huge = mpc.solve(prob, dataclasses.replace(CFG, recovery_hysteresis=100.0), warm_start=warm)
     assert int(huge.status) == mpc.RECOVERY
-    np.testing.assert_array_equal(np.asarray(huge.u), np.asarray(walk_on, huge.u.dtype))
+    np.testing.assert_array_equal(np.asarray(huge.u), np.asarray(prev))
     tiny = mpc.solve(prob, dataclasses.replace(CFG, recovery_hysteresis=1e-6), warm_start=warm)
     np.testing.assert_array_equal(np.asarray(tiny.u), np.asarray(plain.u))
 

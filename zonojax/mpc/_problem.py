@@ -83,9 +83,10 @@ class MPCConfig:
         the most clearance for a step or two, then loses it); ``zonojax navigate`` uses 10
         (4 s), docs/loop.md has the measured effect.
       recovery_hysteresis: with a warm start (the previous plan shifted), the recovery
-        keeps following it while its clearance keys (the next step's and the later steps'
-        smallest spare clearance) are within this much (m) of the best candidate's, so that
-        consecutive recoveries do not alternate between turning left and right; 0 disables.
+        keeps following it while its next step keeps as much clearance as the best
+        candidate's and its later steps' smallest spare clearance is within this much (m)
+        of the best's, so that consecutive recoveries do not alternate between turning left
+        and right; 0 disables.
         Applies only where the best candidate still loses clearance (else the cheapest plan
         that keeps every row wins, as without it).
       ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);

@@ -169,8 +169,10 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
 
     With ``MPCConfig.recovery_hysteresis = h > 0`` and ``u_prev`` (the previous plan
     shifted, ``(N, 2)``), that plan is a candidate too, and it is returned instead of the
-    best one while the best loses clearance and ``u_prev``'s first two keys are within ``h``
-    of the best's: consecutive recoveries then follow one escape instead of alternating."""
+    best one while the best loses clearance, ``u_prev``'s next step keeps as much as the
+    best's and its later steps' smallest spare clearance is within ``h`` of the best's:
+    consecutive recoveries then follow one escape instead of alternating (candidates that
+    turn left or right from the same first foot placement share the next step)."""
     hyst = u_prev is not None and config.recovery_hysteresis > 0
     plans = recovery_candidates(ctx, config, u_best, u_prev if hyst else None)  # (S, T, M, 2)
     n, m = config.horizon, _recovery_steps(config)
@@ -224,6 +226,7 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         p = first.shape[0] - 1  # u_prev's row (every turn of it the same plan)
         h = config.recovery_hysteresis
         losing = (first[k] < 0.0) | (worst[k] < 0.0)
-        close = (first[p] >= first[k] - h) & (worst[p] >= worst[k] - h)
+        # the next step (the one taken) as good as the best's; the later ones within h
+        close = (first[p] >= first[k] - 1e-6) & (worst[p] >= worst[k] - h)
         k = jnp.where(losing & close & jnp.isfinite(cost[p]), p, k)
     return plans.reshape(-1, m, 2)[k, :n]

@@ -148,11 +148,20 @@ def _equilibrated_solve(a, b, sweeps: int = 4):
     float32 pseudo-inverse of the raw matrix would drop the small directions."""
     r = jnp.ones(a.shape[0], a.dtype)
     c = jnp.ones(a.shape[1], a.dtype)
+
+    def factor(largest):
+        # an all-zero row or column keeps its scale: dividing by a floored 0 grew it by
+        # 1e15 a sweep, to inf in float32 after three, and 0 * inf made the whole solve
+        # NaN (an active pedestrian row at step 0 is a function of u_f0 alone, so with
+        # u_f0 held at its bound its multiplier's column is zero)
+        return jnp.where(largest > 0.0, 1.0 / jnp.sqrt(jnp.where(largest > 0.0, largest, 1.0)),
+                         1.0)
+
     for _ in range(sweeps):
         s = a * r[:, None] * c[None, :]
-        r = r / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(s), axis=1), 1e-30))
+        r = r * factor(jnp.max(jnp.abs(s), axis=1))
         s = a * r[:, None] * c[None, :]
-        c = c / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(s), axis=0), 1e-30))
+        c = c * factor(jnp.max(jnp.abs(s), axis=0))
     scaled = a * r[:, None] * c[None, :]
     return c * (jnp.linalg.pinv(scaled) @ (r * b))
 

@@ -14,6 +14,7 @@ COMMAND_MODULES = [
     "zonojax.cli._demo",
     "zonojax.cli._data",
     "zonojax.cli._nets",
+    "zonojax.cli._learn",
     "zonojax.cli._fullorder",
     "zonojax.cli._navigate",
     "zonojax.cli._sgan",

@@ -1,0 +1,62 @@
+"""``zonojax train esn-mpc``: fine-tune ESN (and PPN) end to end through ESN-MPC
+(``zonojax.learn``; docs/learning.md)."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+
+from zonojax.cli._common import HOLDOUTS, model_parsers, nonnegative_int, positive_int
+
+
+def register(sub) -> None:
+    p = model_parsers(sub, "train", "train a model").add_parser(
+        "esn-mpc", help="fine-tune a holdout's ESN through ESN-MPC on real crowds (planner "
+                        "loss: the plan against the replaced person's next steps)")
+    p.set_defaults(func=run)
+    p.add_argument("--holdout", required=True, choices=HOLDOUTS,
+                   help="the scene left out: training uses the other scenes' windows only")
+    p.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
+    p.add_argument("--seed", type=int, default=0, help="batch order")
+    p.add_argument("--steps", type=nonnegative_int, default=100, help="optimiser steps")
+    p.add_argument("--batch", type=positive_int, default=16, help="samples per step")
+    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate")
+    p.add_argument("--val-size", type=positive_int, default=64,
+                   help="validation samples (evenly spaced over the validation split)")
+    p.add_argument("--planner", choices=("paper", "safety"), default="paper",
+                   help="ESN-MPC's pedestrian rows: the paper's (ESN (+) PPN zonotopes) or "
+                        "Definition 1's safety distance from PPN's zonotopes")
+    p.add_argument("--train-ppn", action="store_true", help="train PPN too")
+    p.add_argument("--clearance-weight", type=float, default=1.0,
+                   help="weight of the clearance hinge (real neighbours closer than d)")
+    p.add_argument("--out", default=None,
+                   help="weights root to write <out>/esn/<holdout>.msgpack + .json into "
+                        "(default: runs/esn-mpc in the working directory; never the "
+                        "package's weights unless named here)")
+    p.add_argument("--json", default=None, help="write the card here too")
+
+
+def run(args) -> int:
+    from zonojax.learn import DEFAULT_OUT, train_esn_mpc
+
+    if not args.lr > 0:
+        raise ValueError(f"--lr must be > 0, got {args.lr}")
+    if not args.clearance_weight >= 0:
+        raise ValueError(f"--clearance-weight must be >= 0, got {args.clearance_weight}")
+    command = "zonojax " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] \
+        else None
+    _, card, paths = train_esn_mpc(
+        args.holdout, args.data_dir, seed=args.seed, steps=args.steps, batch_size=args.batch,
+        lr=args.lr, val_size=args.val_size, planner=args.planner, train_ppn=args.train_ppn,
+        clearance_weight=args.clearance_weight,
+        out=DEFAULT_OUT if args.out is None else args.out, command=command)
+    if card["val_loss_start"] is not None:
+        print(f"validation loss {card['val_loss_start']:.4f} -> {card['val_loss']:.4f} m, "
+              f"ADE {card['val_ade_start']:.4f} -> {card['val_ade']:.4f} m")
+    print(f"wrote {', '.join(str(p) for p in paths)} (+ .json); {card['seconds_per_step']} s "
+          f"per step, compile {card['compile_seconds']} s")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(card, fh, indent=2)
+    return 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shlex
-import sys
 
 from zonojax.cli._common import HOLDOUTS, model_parsers, nonnegative_int, positive_int
 
@@ -21,7 +20,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="batch order")
     p.add_argument("--steps", type=nonnegative_int, default=100, help="optimiser steps")
     p.add_argument("--batch", type=positive_int, default=16, help="samples per step")
-    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate")
+    p.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate")
     p.add_argument("--val-size", type=positive_int, default=64,
                    help="validation samples (evenly spaced over the validation split)")
     p.add_argument("--planner", choices=("paper", "safety"), default="paper",
@@ -44,8 +43,13 @@ def run(args) -> int:
         raise ValueError(f"--lr must be > 0, got {args.lr}")
     if not args.clearance_weight >= 0:
         raise ValueError(f"--clearance-weight must be >= 0, got {args.clearance_weight}")
-    command = "zonojax " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] \
-        else None
+    # the command that reproduces the run (the data folder as DATA, as in the other cards)
+    command = (f"zonojax train esn-mpc --holdout {args.holdout} --data-dir DATA "
+               f"--seed {args.seed} --steps {args.steps} --batch {args.batch} --lr {args.lr} "
+               f"--val-size {args.val_size} --planner {args.planner} "
+               f"--clearance-weight {args.clearance_weight}"
+               + (" --train-ppn" if args.train_ppn else "")
+               + ("" if args.out is None else f" --out {shlex.quote(str(args.out))}"))
     _, card, paths = train_esn_mpc(
         args.holdout, args.data_dir, seed=args.seed, steps=args.steps, batch_size=args.batch,
         lr=args.lr, val_size=args.val_size, planner=args.planner, train_ppn=args.train_ppn,

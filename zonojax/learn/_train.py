@@ -40,7 +40,7 @@ class PlannerTrainConfig:
 
     steps: int = 100
     batch_size: int = 16
-    lr: float = 1e-4
+    lr: float = 3e-4
     clip: float = 1.0
     seed: int = 0
     train_ppn: bool = False

@@ -62,7 +62,7 @@ def check_holdout_excluded(sets: list[SampleSet], test_files: dict[str, str]) ->
 
 
 def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 100,
-                  batch_size: int = 16, lr: float = 1e-4, val_size: int = 64,
+                  batch_size: int = 16, lr: float = 3e-4, val_size: int = 64,
                   planner: str = "paper", train_ppn: bool = False,
                   clearance_weight: float = 1.0, safety_distance: float = 0.5,
                   max_pedestrians: int = 10, out=DEFAULT_OUT, weights_root=None,

@@ -358,6 +358,15 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
     assert b["bearing_deg"] == pytest.approx(135.0) and b["recovery_steps"] == 1
     out = V.contact_breakdown(rows, mpc.STATUS_NAMES)
     assert (out["from_ahead"], out["from_side"], out["from_behind"]) == (1, 0, 1)
+    assert out["ped_speed_median"] == pytest.approx((0.6 + np.hypot(0.7, 0.7)) / 2 / 0.4)
+    # a pedestrian that wrapped at the arena edge onto the robot has no walking speed
+    peds[0, 3, 0] = [0.2, 0.0]
+    peds[0, 2, 0] = [13.0, 0.0]
+    wrapped = V.first_contacts(SimpleNamespace(trajectory=traj, metrics=metrics,
+                                               observations=None))
+    assert wrapped[0]["ped_speed"] is None
+    assert V.contact_breakdown(wrapped, mpc.STATUS_NAMES)["ped_speed_median"] == \
+        pytest.approx(np.hypot(0.7, 0.7) / 0.4)
     assert out["recovery_steps_median"] == 1.5 and out["status"] == {"recovery": 2}
 
 

@@ -103,7 +103,8 @@ def first_contacts(result, containment: dict | None = None) -> list[dict]:
     ``observed`` (bool or ``None``) and ``inside_prediction`` (bool, or ``None`` when the
     pedestrian was not observed then or no ``containment`` of :func:`prediction_containment`
     is given). From state 1 on also ``ped_speed`` and ``robot_speed`` (m/s over the step
-    into the contact), ``bearing_deg`` (where the pedestrian was at ``step - 1`` seen from
+    into the contact; ``ped_speed`` ``None`` where the pedestrian wrapped at the arena edge
+    in that step), ``bearing_deg`` (where the pedestrian was at ``step - 1`` seen from
     the robot: 0 straight ahead along its heading, positive to its left, +-180 behind) and
     ``recovery_steps`` (how many steps up to ``step - 1`` in a row ended ``recovery``)."""
     from zonojax.data import DT
@@ -127,7 +128,8 @@ def first_contacts(result, containment: dict | None = None) -> list[dict]:
             run = 0
             while run < t and status[i, t - 1 - run] == RECOVERY:
                 run += 1
-            row.update(ped_speed=float(np.linalg.norm(peds[i, t, j] - peds[i, t - 1, j]) / DT),
+            jump = float(np.linalg.norm(peds[i, t, j] - peds[i, t - 1, j]))
+            row.update(ped_speed=jump / DT if jump < _WRAP_JUMP else None,
                        robot_speed=float(np.linalg.norm(robot[i, t, :2] - robot[i, t - 1, :2])
                                          / DT),
                        bearing_deg=float(np.degrees(np.arctan2(left, ahead))),
@@ -162,7 +164,8 @@ def contact_breakdown(contacts: list[dict], status_names: dict) -> dict:
     later = [c for c in contacts if c["status"] is not None]
 
     def median(key):
-        return float(np.median([c[key] for c in later])) if later else None
+        vals = [c[key] for c in later if c[key] is not None]
+        return float(np.median(vals)) if vals else None
 
     bearing = np.abs([c["bearing_deg"] for c in later])
     out.update(ped_speed_median=median("ped_speed"), robot_speed_median=median("robot_speed"),

@@ -6,7 +6,8 @@ planner loss with its implicit gradient (zonojax.learn), on real planner samples
 
 Per program: the first call (compile included) and the median over ``--repeats`` further
 calls, each on a different batch of ``--batch`` training samples of the holdout (shipped
-networks, ``P = 10`` slots). Programs: ``jax.vmap(mpc.solve)`` (the forward solve),
+networks, ``P = 10`` slots). The machine's load average is recorded beside each program:
+on a shared 2-core CPU other jobs slow these timings several-fold. Programs: ``jax.vmap(mpc.solve)`` (the forward solve),
 ``learn.planner_loss`` (the forward through ``solve_implicit``), ``planner_loss_and_grad``
 w.r.t. ESN, and w.r.t. ESN and PPN. ``--density N``: also, for ``N`` validation samples (evenly
 spaced; rounded up to whole batches), how many end at a KKT point and on how many of those the plan's gradient w.r.t. ESN
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -79,9 +81,12 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--planner", choices=learn.PLANNERS, default="paper")
     ap.add_argument("--density", type=int, default=0)
+    ap.add_argument("--blas-threads", type=int, default=1,
+                    help="OpenBLAS threads (0: leave as the environment set them)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
+    blas = learn.limit_openblas_threads(args.blas_threads) if args.blas_threads else []
     cfg = learn.planner_config(args.planner)
     lc = learn.LossConfig()
     nets = {"ppn": load_pretrained("ppn", args.holdout), "esn": load_pretrained("esn", args.holdout)}
@@ -103,12 +108,16 @@ def main(argv=None):
     out = {"holdout": args.holdout, "batch": args.batch, "planner": args.planner,
            "repeats": args.repeats, "machine": f"{platform.machine()} "
            f"{jax.devices()[0].platform} ({jax.devices()[0].device_kind})",
-           "jax_version": jax.__version__, "programs": {}}
+           "jax_version": jax.__version__, "programs": {},
+           "load_average_start": os.getloadavg(),
+           "blas_threads": args.blas_threads or os.environ.get("OPENBLAS_NUM_THREADS"),
+           "blas_libraries_limited": blas}
     for name, fn in programs.items():
         first, med, runs = _time(fn, batches)
         out["programs"][name] = {"first_call_s": round(first, 2), "median_s": round(med, 4),
                                  "per_sample_ms": round(1e3 * med / args.batch, 2),
                                  "runs_s": [round(r, 4) for r in runs]}
+        out["programs"][name]["load_average"] = os.getloadavg()
         print(f"{name:42s} first call {first:6.1f} s, then {med:.3f} s per batch of "
               f"{args.batch} = {1e3 * med / args.batch:.1f} ms per sample", flush=True)
     out["statuses"] = learn.count_statuses(np.concatenate(

@@ -39,6 +39,14 @@ def _f64(tree):
         tree)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_blas_thread():
+    """The KKT solves' LAPACK on one OpenBLAS thread (many-fold faster on a shared CPU,
+    zonojax.learn._threads); restored after this module."""
+    with learn.openblas_threads(1):
+        yield
+
+
 @pytest.fixture(scope="module")
 def val_set():
     return learn.load_planner_samples(DATA, "univ", "val", max_pedestrians=P)

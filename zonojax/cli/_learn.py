@@ -20,9 +20,11 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="batch order")
     p.add_argument("--steps", type=nonnegative_int, default=100, help="optimiser steps")
     p.add_argument("--batch", type=positive_int, default=16, help="samples per step")
-    p.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate")
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     p.add_argument("--val-size", type=positive_int, default=64,
                    help="validation samples (evenly spaced over the validation split)")
+    p.add_argument("--val-every", type=nonnegative_int, default=0,
+                   help="validate every this many steps too (0: before and after only)")
     p.add_argument("--planner", choices=("paper", "safety"), default="paper",
                    help="ESN-MPC's pedestrian rows: the paper's (ESN (+) PPN zonotopes) or "
                         "Definition 1's safety distance from PPN's zonotopes")
@@ -33,11 +35,15 @@ def register(sub) -> None:
                    help="weights root to write <out>/esn/<holdout>.msgpack + .json into "
                         "(default: runs/esn-mpc in the working directory; never the "
                         "package's weights unless named here)")
+    p.add_argument("--blas-threads", type=positive_int, default=1,
+                   help="threads of the OpenBLAS behind jaxlib's LAPACK (the KKT solves): 1 "
+                        "by default, as its busy-waiting pool slows the gradient many-fold "
+                        "on a shared CPU")
     p.add_argument("--json", default=None, help="write the card here too")
 
 
 def run(args) -> int:
-    from zonojax.learn import DEFAULT_OUT, train_esn_mpc
+    from zonojax.learn import DEFAULT_OUT, limit_openblas_threads, train_esn_mpc
 
     if not args.lr > 0:
         raise ValueError(f"--lr must be > 0, got {args.lr}")
@@ -46,20 +52,23 @@ def run(args) -> int:
     # the command that reproduces the run (the data folder as DATA, as in the other cards)
     command = (f"zonojax train esn-mpc --holdout {args.holdout} --data-dir DATA "
                f"--seed {args.seed} --steps {args.steps} --batch {args.batch} --lr {args.lr} "
-               f"--val-size {args.val_size} --planner {args.planner} "
+               f"--val-size {args.val_size} --val-every {args.val_every} "
+               f"--planner {args.planner} "
                f"--clearance-weight {args.clearance_weight}"
                + (" --train-ppn" if args.train_ppn else "")
                + ("" if args.out is None else f" --out {shlex.quote(str(args.out))}"))
+    limit_openblas_threads(args.blas_threads)
     _, card, paths = train_esn_mpc(
         args.holdout, args.data_dir, seed=args.seed, steps=args.steps, batch_size=args.batch,
-        lr=args.lr, val_size=args.val_size, planner=args.planner, train_ppn=args.train_ppn,
-        clearance_weight=args.clearance_weight,
+        lr=args.lr, val_size=args.val_size, val_every=args.val_every, planner=args.planner,
+        train_ppn=args.train_ppn, clearance_weight=args.clearance_weight,
         out=DEFAULT_OUT if args.out is None else args.out, command=command)
     if card["val_loss_start"] is not None:
         print(f"validation loss {card['val_loss_start']:.4f} -> {card['val_loss']:.4f} m, "
               f"ADE {card['val_ade_start']:.4f} -> {card['val_ade']:.4f} m")
     print(f"wrote {', '.join(str(p) for p in paths)} (+ .json); {card['seconds_per_step']} s "
-          f"per step, compile {card['compile_seconds']} s")
+          f"per step (median {card['median_step_seconds']} s), compile "
+          f"{card['compile_seconds']} s")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(card, fh, indent=2)

@@ -23,6 +23,7 @@ from zonojax.learn._samples import (
     load_planner_samples,
     planner_samples,
 )
+from zonojax.learn._threads import limit_openblas_threads, openblas_threads
 from zonojax.learn._train import (
     PlannerTrainConfig,
     PlannerTrainResult,
@@ -52,7 +53,9 @@ __all__ = [
     "check_holdout_excluded",
     "count_statuses",
     "evaluate_planner",
+    "limit_openblas_threads",
     "load_planner_samples",
+    "openblas_threads",
     "planner_config",
     "planner_loss",
     "planner_loss_and_grad",

@@ -40,7 +40,7 @@ class PlannerTrainConfig:
 
     steps: int = 100
     batch_size: int = 16
-    lr: float = 3e-4
+    lr: float = 1e-3
     clip: float = 1.0
     seed: int = 0
     train_ppn: bool = False
@@ -78,7 +78,8 @@ class PlannerTrainResult(NamedTuple):
     of ``{"step", "loss", "ade", "ade_all", "n_valid", "n", "statuses"}``; compile_seconds
     (the first call of the loss-and-gradient program minus one step's mean time),
     train_seconds (the steps, validation and that first call excluded; the first step
-    also compiles the small Adam update), seconds_per_step."""
+    also compiles the small Adam update), seconds_per_step (their mean), step_seconds
+    ``(steps,)`` each step's time."""
 
     nets: dict
     losses: np.ndarray
@@ -88,6 +89,7 @@ class PlannerTrainResult(NamedTuple):
     compile_seconds: float
     train_seconds: float
     seconds_per_step: float
+    step_seconds: np.ndarray | None = None
 
 
 def _chunks(samples: PlannerSamples, size: int):
@@ -186,6 +188,7 @@ def train_planner(train: PlannerSamples, nets: dict, mpc_config: mpc.MPCConfig,
     losses = np.zeros(config.steps)
     masked = np.zeros(config.steps, np.int64)
     gnorms = np.zeros(config.steps)
+    step_seconds = np.zeros(config.steps)
     validation: list = []
     train_seconds = 0.0
     # the first call compiles the loss-and-gradient program (its run time is taken off
@@ -205,6 +208,7 @@ def train_planner(train: PlannerSamples, nets: dict, mpc_config: mpc.MPCConfig,
         jax.block_until_ready(trained)
         dt = time.perf_counter() - t0
         train_seconds += dt
+        step_seconds[step] = dt
         nets.update(trained)
         losses[step], masked[step], gnorms[step] = float(loss), int(aux.n_masked), float(gn)
         log(f"step {step + 1}/{config.steps}: loss {losses[step]:.4f} m, "
@@ -217,4 +221,5 @@ def train_planner(train: PlannerSamples, nets: dict, mpc_config: mpc.MPCConfig,
     per_step = train_seconds / config.steps if config.steps else 0.0
     compile_seconds = max(first_call - per_step, 0.0)
     return PlannerTrainResult(jax.tree_util.tree_map(jnp.asarray, nets), losses, masked, gnorms,
-                              validation, compile_seconds, train_seconds, per_step)
+                              validation, compile_seconds, train_seconds, per_step,
+                              step_seconds)

@@ -62,8 +62,8 @@ def check_holdout_excluded(sets: list[SampleSet], test_files: dict[str, str]) ->
 
 
 def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 100,
-                  batch_size: int = 16, lr: float = 3e-4, val_size: int = 64,
-                  planner: str = "paper", train_ppn: bool = False,
+                  batch_size: int = 16, lr: float = 1e-3, val_size: int = 64,
+                  val_every: int = 0, planner: str = "paper", train_ppn: bool = False,
                   clearance_weight: float = 1.0, safety_distance: float = 0.5,
                   max_pedestrians: int = 10, out=DEFAULT_OUT, weights_root=None,
                   command: str | None = None, log=print, save: bool = True):
@@ -81,7 +81,7 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
         raise ValueError(f"unknown holdout {holdout!r}; expected one of {HOLDOUTS}")
     mpc_config = planner_config(planner, safety_distance)
     config = PlannerTrainConfig(steps=steps, batch_size=batch_size, lr=lr, seed=seed,
-                                train_ppn=train_ppn,
+                                train_ppn=train_ppn, val_every=val_every,
                                 loss=LossConfig(safety_distance, clearance_weight))
     t_start = time.perf_counter()
     nets = {"ppn": load_pretrained("ppn", holdout, weights_root),
@@ -135,6 +135,8 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
         "compile_seconds": round(res.compile_seconds, 1),
         "train_seconds": round(res.train_seconds, 1),
         "seconds_per_step": round(res.seconds_per_step, 3),
+        "median_step_seconds": (None if res.step_seconds is None or not len(res.step_seconds)
+                                else round(float(np.median(res.step_seconds)), 3)),
         "total_seconds": round(time.perf_counter() - t_start, 1),
         "machine": f"{platform.machine()} {jax.devices()[0].platform} "
                    f"({jax.devices()[0].device_kind})",

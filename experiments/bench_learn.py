@@ -43,15 +43,13 @@ def _time(fn, batches):
 
 
 def density(nets, cfg, lc, args):
-    from zonojax.learn import _loss
-
     va = learn.load_planner_samples(None, args.holdout, "val", 10, cfg.horizon, cfg.lip)
     n = -(-args.density // args.batch) * args.batch  # whole batches: one compilation
     sel = va.samples.take(learn.val_subset(len(va.samples), n))
 
     def per_sample(s):
         def f(n):
-            ade, hinge, valid, status = _loss._one_sample(n, s, cfg, lc)
+            ade, hinge, valid, status = learn.sample_loss(n, s, cfg, lc)
             return ade + lc.clearance_weight * hinge, (valid, status)
         (_, (valid, status)), g = jax.value_and_grad(f, has_aux=True)(nets)
         norms = {k: jax.numpy.sqrt(sum(jax.numpy.sum(x * x) for x in jax.tree_util.tree_leaves(g[k])))

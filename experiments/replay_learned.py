@@ -23,9 +23,8 @@ from zonojax.data import read_scene, split_files
 from zonojax.learn import limit_openblas_threads
 from zonojax.models import load_pretrained, weights_path
 from zonojax.sim import env as E
-from zonojax.sim.evaluate import _replay as R
-from zonojax.sim.evaluate._mpc import esn_mpc
-from zonojax.sim.evaluate._registry import esn_mpc_config
+from zonojax.sim import evaluate as R
+from zonojax.sim.evaluate import esn_mpc, esn_mpc_config
 
 
 def main(argv=None):

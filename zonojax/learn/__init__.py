@@ -15,6 +15,7 @@ from zonojax.learn._loss import (
     count_statuses,
     planner_loss,
     planner_loss_and_grad,
+    sample_loss,
     sample_problems,
 )
 from zonojax.learn._samples import (
@@ -60,6 +61,7 @@ __all__ = [
     "planner_loss",
     "planner_loss_and_grad",
     "planner_samples",
+    "sample_loss",
     "sample_problems",
     "train_esn_mpc",
     "train_planner",

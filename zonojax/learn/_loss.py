@@ -117,7 +117,10 @@ def _safe_norm(v):
     return jnp.sqrt(jnp.sum(v * v, axis=-1) + _NORM_EPS)
 
 
-def _one_sample(nets, sample: PlannerBatch, config: mpc.MPCConfig, loss_config: LossConfig):
+def sample_loss(nets, sample: PlannerBatch, config: mpc.MPCConfig, loss_config: LossConfig):
+    """One sample's ``(ade, hinge, valid, status)``: the plan's mean distance (m) to the
+    person's next positions, the clearance hinge (m), whether the plan is a KKT point whose
+    derivative counts (``SOLVED``, ``FEASIBLE``, ``STALLED``), and the solver status."""
     sol = mpc.solve_implicit(sample_problems(nets, sample), config)
     pos = sol.x[1:, :2]  # (N, 2)
     ade = jnp.mean(_safe_norm(pos - sample.target))
@@ -152,7 +155,7 @@ def planner_loss(nets: dict, batch: PlannerBatch, config: mpc.MPCConfig = DEFAUL
                          f"the planner's horizon is {config.horizon}")
     loss_config = LossConfig() if loss_config is None else loss_config
     ade, hinge, valid, status = jax.vmap(
-        lambda s: _one_sample(nets, s, config, loss_config))(batch)
+        lambda s: sample_loss(nets, s, config, loss_config))(batch)
     per = ade + loss_config.clearance_weight * hinge
     n_valid = jnp.sum(valid.astype(jnp.int32))
     # where, not a product: a masked sample's value never enters the mean or its gradient

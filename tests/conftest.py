@@ -20,13 +20,6 @@ worker after or before it, not at the same time (``xdist_group`` marks, honoured
 ``pytest -n 2 --dist loadgroup`` as in ``.ci/run``; see ``test_notebooks.py``). Set
 ``JAX_COMPILATION_CACHE_DIR`` to use a folder of your own instead (kept), or
 ``ZONOJAX_TEST_COMPILE_CACHE=0`` to compile without one.
-
-The suite also compiles with LLVM's optimisation level 0 (``XLA_FLAGS``
-``--xla_backend_optimization_level=0``): XLA's own HLO passes (fusion, simplification) run
-as usual, only the machine-code optimisation is skipped, which cuts the CPU compile of one
-ESN-MPC solve from 17 s to 11 s while its run takes 0.11 s instead of 0.09 s. The library,
-the CLI and ``experiments/`` compile at the default level. A level already in ``XLA_FLAGS``
-is kept; ``ZONOJAX_TEST_XLA_OPT=default`` leaves the flags alone.
 """
 
 import os
@@ -39,21 +32,9 @@ import pytest
 from zonojax.utils import release_compiled_programs_if_near_map_limit
 
 _CACHE_ENV = "JAX_COMPILATION_CACHE_DIR"
-_OPT_FLAG = "--xla_backend_optimization_level"
-
-
-def _compile_without_llvm_optimisation():
-    """Add ``--xla_backend_optimization_level=0`` to ``XLA_FLAGS`` (read when JAX first
-    creates its CPU client, after this; the environment reaches workers and kernels)."""
-    if os.environ.get("ZONOJAX_TEST_XLA_OPT", "0") == "default":
-        return
-    flags = os.environ.get("XLA_FLAGS", "")
-    if _OPT_FLAG not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} {_OPT_FLAG}=0".strip()
 
 
 def pytest_configure(config):
-    _compile_without_llvm_optimisation()
     if hasattr(config, "workerinput"):  # an xdist worker: inherits the controller's folder
         return
     if os.environ.get("ZONOJAX_TEST_COMPILE_CACHE", "1") == "0" or os.environ.get(_CACHE_ENV):

@@ -268,30 +268,30 @@ def _safety(args, res, holdout=None) -> dict:
     """ESN-MPC's prediction containment and first-contact breakdown for the JSON."""
     from zonojax.models import load_pretrained
     from zonojax.mpc import STATUS_NAMES
-    from zonojax.sim import evaluate as S
+    from zonojax.sim import evaluate as V
 
     h = holdout or args.holdout
-    cfg = S.esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
+    cfg = V.esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
                            speed_inflation=args.speed_inflation,
                            recovery_hysteresis=args.recovery_hysteresis)
-    cont = S.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
+    cont = V.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
                                     cfg)
-    contacts = S.first_contacts(res, cont)
+    contacts = V.first_contacts(res, cont)
     return {"prediction_miss_rate": cont["miss_rate"],
             "prediction_miss_rate_inflated": cont["miss_rate_inflated"],
             "prediction_pairs": cont["n"],
             "prediction_margin_q95": cont["margin_q95"],
-            "first_contacts": S.contact_breakdown(contacts, STATUS_NAMES)}
+            "first_contacts": V.contact_breakdown(contacts, STATUS_NAMES)}
 
 
 def _figures(args, groups, fig_runs, planners) -> None:
     import numpy as np
 
-    from zonojax.sim import evaluate as F
+    from zonojax.sim import evaluate as V
 
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "results.png")
-    F.results_figure(groups, path, safety_distance=args.safety_distance)
+    V.results_figure(groups, path, safety_distance=args.safety_distance)
     print(f"wrote {path}")
     # storyboard + GIF: the first planner, densest crowd, first crowd model; the successful
     # trial with the most steps (the most eventful one)
@@ -301,11 +301,11 @@ def _figures(args, groups, fig_runs, planners) -> None:
     steps = np.where(m.success, m.steps_to_goal, -1)
     trial = int(np.argmax(steps)) if np.any(m.success) else 0
     path = os.path.join(args.out, "frames.png")
-    F.frames_figure(env, planner, res, trial, path)
+    V.frames_figure(env, planner, res, trial, path)
     print(f"wrote {path}")
     if not args.no_gif:
         path = os.path.join(args.out, "trial.gif")
-        F.trial_gif(env, planner, res, trial, path)
+        V.trial_gif(env, planner, res, trial, path)
         print(f"wrote {path}")
 
 
@@ -337,7 +337,7 @@ def _write_json(path, obj) -> None:
 def run_replay(args) -> int:
     from zonojax.data import read_scene, split_files
     from zonojax.sim import env as E
-    from zonojax.sim import evaluate as R
+    from zonojax.sim import evaluate as V
 
     scenes = args.replay or ["univ"]
     if "all" in scenes:
@@ -353,8 +353,8 @@ def run_replay(args) -> int:
     for h in scenes:
         files = split_files(args.data_dir, h, "test")
         read = [read_scene(f) for f in files]
-        if not any(R.eligible_pedestrians(sc).size for sc in read):
-            rc = R.ReplayConfig()
+        if not any(V.eligible_pedestrians(sc).size for sc in read):
+            rc = V.ReplayConfig()
             raise ValueError(
                 f"no replay trials in {str(files[0].parent)!r} (holdout {h}): no pedestrian "
                 f"there has a gap-free track of >= {rc.min_frames} frames travelling more "
@@ -381,14 +381,14 @@ def run_replay(args) -> int:
             per_all = []
             wall = 0.0
             for scene in scene_sets[h]:
-                trials = R.replay_trials(scene, env, limit=args.replay_limit)
+                trials = V.replay_trials(scene, env, limit=args.replay_limit)
                 if trials is None:
                     continue
-                res, per = R.run_replay(trials, planner, env, progress=not args.quiet,
+                res, per = V.run_replay(trials, planner, env, progress=not args.quiet,
                                         label=f"[{h} {scene.name} {pl_name}] ")
                 wall += res.run_s + res.compile_s
                 per_all.append(per)
-                s = R.summarize_replay(per)
+                s = V.summarize_replay(per)
                 rows.append({"scene": h, "file": scene.name, "planner": pl_name, **s,
                              "wall_s": res.run_s, "compile_s": res.compile_s})
             if len(per_all) > 1:
@@ -396,7 +396,7 @@ def run_replay(args) -> int:
 
                 merged = {k: np.concatenate([p[k] for p in per_all]) for k in per_all[0]}
                 rows.append({"scene": h, "file": "all", "planner": pl_name,
-                             **R.summarize_replay(merged), "wall_s": wall, "compile_s": 0.0})
+                             **V.summarize_replay(merged), "wall_s": wall, "compile_s": 0.0})
     print(hdr)
     for r in rows:
         if r.get("skipped"):

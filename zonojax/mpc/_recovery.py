@@ -215,10 +215,10 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     # outside them (up to V_SLACK after a least-violating plan, or further after a crowd
     # left it no plan) takes the candidate that brings its speed back the most, since a LIP
     # speed left beyond what one foot placement can recover grows without bound
-    first, worst = (jnp.where(key >= -config.tol_feas, 0.0, key) for key in (first, worst))
+    speed, first, worst, short = (jnp.where(key >= -config.tol_feas, 0.0, key)
+                                  for key in (speed, first, worst, short))
     tie = jnp.ones_like(worst, bool)
     for key in (speed, first, worst, short):
-        key = jnp.where(key >= -config.tol_feas, 0.0, key)
         key = jnp.where(tie, key, -jnp.inf)
         tie = tie & (key >= jnp.max(key) - 1e-6)
     k = jnp.argmin(jnp.where(tie & jnp.isfinite(cost), cost, jnp.inf))

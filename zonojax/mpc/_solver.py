@@ -129,7 +129,7 @@ class _Setup(NamedTuple):
     ub: jax.Array
     coll_live: jax.Array
     grid_infeasible: jax.Array
-    u_prev: jax.Array | None = None  # (N, 2) the warm start's plan (None: a cold start)
+    u_prev: jax.Array | None = None  # (N, 2) the warm start's plan, with recovery_hysteresis
 
 
 class ALSolver(NamedTuple):
@@ -216,7 +216,9 @@ def start_state(problem: MPCProblem, config: MPCConfig, warm_start: WarmStart | 
             ub = ub.at[0].set(jnp.where(grid_infeasible, u_star, scan.box_hi[start]))
             coll_live = coll_live & ~grid_infeasible
 
-    u_prev = None if warm_start is None else jnp.asarray(warm_start.u, ctx.x0.dtype)
+    # the previous plan, for the recovery's hysteresis only (static: nothing carried else)
+    u_prev = (jnp.asarray(warm_start.u, ctx.x0.dtype)
+              if warm_start is not None and config.recovery_hysteresis > 0 else None)
     setup = _Setup(lb, ub, coll_live, grid_infeasible, u_prev)
     st0 = al_solver(problem, config, setup).init(w0, lam0,
                                                  grid_infeasible & keeps_distance(config))

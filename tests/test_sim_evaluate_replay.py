@@ -81,6 +81,8 @@ def test_replay_closed_loop_runs(scene):
     assert np.allclose(res.trajectory.robot[:, 0, :2], tr.real_paths[:, 0], atol=1e-5)
     s = R.summarize_replay(per)
     assert s["trials"] == 6 and 0.0 <= s["success_rate"] <= 1.0
+    floor, _ = V.follower_errors(tr.real_paths, tr.horizons, env.lip)
+    assert np.array_equal(per["ade_floor"], floor) and s["ade_floor_mean"] == np.mean(floor)
 
 
 def test_replay_errors_when_the_batch_stopped_early():
@@ -94,3 +96,38 @@ def test_replay_errors_when_the_batch_stopped_early():
         pos = [robot[i, min(t, 5)] for t in range(h[i] + 1)]
         e = [np.hypot(*(p - real[i, t])) for t, p in enumerate(pos)]
         assert np.isclose(ade[i], sum(e) / len(e)) and np.isclose(fde[i], e[-1])
+
+
+def test_steady_top_speed_holds_v_max_through_lip_step():
+    """Independent of the closed form: bisect the foot placement that keeps v = v_max
+    through ``lip.step``, then measure the step's displacement."""
+    from zonojax.lip import LIPParams, step
+
+    lip = LIPParams()
+    vmax = lip.v_bounds[1]
+    lo, hi = lip.u_f_bounds
+    x = np.array([0.0, 0.0, vmax, 0.0])
+    for _ in range(60):  # v+ decreases in u_f
+        mid = 0.5 * (lo + hi)
+        v1 = float(step(lip, x, np.array([mid, 0.0]))[2])
+        lo, hi = (mid, hi) if v1 > vmax else (lo, mid)
+    x1 = np.asarray(step(lip, x, np.array([0.5 * (lo + hi), 0.0])), float)
+    assert np.isclose(x1[2], vmax, atol=1e-5)
+    assert np.isclose(V.steady_top_speed(lip), x1[0] / lip.step_time, rtol=1e-5)
+
+
+def test_follower_errors_straight_lines_and_catching_up():
+    c = V.steady_top_speed() * 0.4  # the follower's largest step (m)
+    t = np.arange(11)[:, None]
+    slow = np.concatenate([0.8 * c * t, 0 * t], 1)  # slower than the cap: no lag
+    fast = np.concatenate([2.0 * c * t, 0 * t], 1)  # twice the cap: lag c per step
+    # fast for 3 steps, then standing still: the follower catches up 1 step later... and stays
+    stop = np.concatenate([np.minimum(t, 3) * 2.0 * c, 0 * t], 1)
+    h = np.array([10, 10, 10, 6])
+    paths = np.stack([slow, fast, stop, fast])
+    ade, fde = V.follower_errors(paths, h)
+    assert np.allclose(ade[0], 0.0) and np.allclose(fde[0], 0.0)
+    assert np.isclose(ade[1], c * np.mean(np.arange(11))) and np.isclose(fde[1], 10 * c)
+    lag_stop = [0, 1, 2, 3, 2, 1, 0, 0, 0, 0, 0]  # in units of c
+    assert np.isclose(ade[2], c * np.mean(lag_stop)) and np.isclose(fde[2], 0.0)
+    assert np.isclose(ade[3], c * np.mean(np.arange(7))) and np.isclose(fde[3], 6 * c)

@@ -48,9 +48,11 @@ from zonojax.sim.evaluate._replay import (
     ReplayConfig,
     ReplayTrials,
     eligible_pedestrians,
+    follower_errors,
     replay_errors,
     replay_trials,
     run_replay,
+    steady_top_speed,
     summarize_replay,
 )
 from zonojax.sim.evaluate._safety import contact_breakdown, first_contacts, prediction_containment
@@ -81,6 +83,7 @@ __all__ = [
     "esn_mpc",
     "esn_mpc_config",
     "first_contacts",
+    "follower_errors",
     "frames_figure",
     "goal_tracker",
     "initial_state",
@@ -101,6 +104,7 @@ __all__ = [
     "save_npz",
     "social_force_robot",
     "solve_times",
+    "steady_top_speed",
     "summarize_replay",
     "time_planner",
     "trial_gif",

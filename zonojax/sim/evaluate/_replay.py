@@ -14,7 +14,11 @@ the person's real path, time-aligned from the start frame to the person's last f
   ``ceil(budget_factor * H) + budget_extra`` (the robot walks at most 1 m/s, some people
   faster); metrics are cut at each trial's own budget, the batch runs to the largest
   budget (or until every robot has arrived);
-* ``min_distance`` / ``collision``: against every replayed person, up to arrival.
+* ``min_distance`` / ``collision``: against every replayed person, up to arrival;
+* ``ade_floor`` / ``fde_floor`` (:func:`follower_errors`): the same errors for a follower
+  that walks exactly the person's path, as fast as the person but never faster than the
+  LIP's steady top speed (0.89 m/s at ``v_max`` = 1 m/s): how much of ``ade`` the speed
+  bound alone forces wherever people walk faster than the robot can.
 
 **Eligible pedestrians**: tracks with no gap (all tracks of the five test files are
 gap-free), at least ``min_frames`` = 16 frames (8 of history + at least 8 to walk), and a
@@ -185,6 +189,42 @@ def replay_errors(robot_xy: np.ndarray, real_paths: np.ndarray, horizons: np.nda
     return ade, fde
 
 
+def steady_top_speed(lip=None) -> float:
+    """The fastest sustained LIP walking speed (m/s): ``v_max`` held at every step, i.e. a
+    displacement of ``2 v_max tanh(w T / 2) / w`` per step of ``T`` s."""
+    from zonojax.lip import LIPParams
+
+    lip = LIPParams() if lip is None else lip
+    wt = lip.omega * lip.step_time
+    return 2.0 * lip.v_bounds[1] * math.tanh(0.5 * wt) / lip.omega / lip.step_time
+
+
+def follower_errors(real_paths: np.ndarray, horizons: np.ndarray, lip=None):
+    """``(ade (B,), fde (B,))`` (m) of the speed-capped follower against the real paths
+    ``(B, T + 1, 2)`` over instants ``0..H`` (as :func:`replay_errors`).
+
+    The follower starts at the person's start position and advances along the person's
+    polyline by ``min(their step, cap T)`` per step, ``cap`` = :func:`steady_top_speed`:
+    it never leaves the person's path and never overtakes them, so its error is the lag
+    the speed bound forces. A rough floor for a planner's ``ade`` under that bound (a
+    planner may cut a corner to gain a little), not a guarantee."""
+    from zonojax.lip import LIPParams
+
+    lip = LIPParams() if lip is None else lip
+    cap = steady_top_speed(lip) * lip.step_time
+    ade, fde = np.zeros(len(horizons)), np.zeros(len(horizons))
+    for i, (path, h) in enumerate(zip(np.asarray(real_paths, float), np.asarray(horizons))):
+        pts = path[:int(h) + 1]
+        s_real = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        s = np.zeros_like(s_real)
+        for k in range(1, len(s)):
+            s[k] = min(s_real[k], s[k - 1] + cap)
+        pos = np.stack([np.interp(s, s_real, pts[:, 0]), np.interp(s, s_real, pts[:, 1])], -1)
+        err = np.linalg.norm(pos - pts, axis=1)
+        ade[i], fde[i] = err.mean(), err[-1]
+    return ade, fde
+
+
 def replay_crowd_model():
     """The crowd model of replay trials (per-trial tracks, no wrap)."""
     from zonojax.sim import crowds
@@ -208,8 +248,10 @@ def run_replay(trials: ReplayTrials, planner, env: EnvConfig | None = None, *, c
                    progress=progress, label=label, budgets=trials.budgets, stop_when_done=True)
     xy = np.asarray(r.trajectory.robot[..., :2])
     ade, fde = replay_errors(xy, trials.real_paths, trials.horizons)
+    ade_floor, fde_floor = follower_errors(trials.real_paths, trials.horizons, env.lip)
     m = r.metrics
-    per = {"ade": ade, "fde": fde, "success": np.asarray(m.success),
+    per = {"ade": ade, "fde": fde, "ade_floor": ade_floor, "fde_floor": fde_floor,
+           "success": np.asarray(m.success),
            "min_distance": np.asarray(m.min_distance), "collision": np.asarray(m.collision),
            "robot_caused_collision": np.asarray(m.robot_caused_collision),
            "steps_to_goal": np.asarray(m.steps_to_goal), "horizon": trials.horizons,
@@ -224,6 +266,8 @@ def summarize_replay(per: dict) -> dict:
         "trials": len(per["ade"]),
         "ade_mean": float(np.mean(per["ade"])), "ade_median": float(np.median(per["ade"])),
         "fde_mean": float(np.mean(per["fde"])), "fde_median": float(np.median(per["fde"])),
+        "ade_floor_mean": float(np.mean(per["ade_floor"])),
+        "fde_floor_mean": float(np.mean(per["fde_floor"])),
         "success_rate": float(np.mean(per["success"])),
         "collision_rate": float(np.mean(per["collision"])),
         "robot_caused_collision_rate": float(np.mean(per["robot_caused_collision"])),

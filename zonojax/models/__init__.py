@@ -27,11 +27,16 @@ from zonojax.models._networks import (
     sample_latent,
 )
 from zonojax.models._pretrained import (
+    FINETUNED_DIR,
+    WEIGHT_SETS,
     WEIGHTS_DIR,
     load_card,
+    load_networks,
     load_pretrained,
     save_weights,
+    weight_set_root,
     weights_path,
+    weights_source,
 )
 from zonojax.models._samples import (
     esn_arrays,
@@ -44,6 +49,7 @@ from zonojax.models._workflow import check_subset, evaluate_holdout, train_holdo
 
 __all__ = [
     "ESN",
+    "FINETUNED_DIR",
     "FUTURE_LEN",
     "LATENT_DIM",
     "MLP",
@@ -52,6 +58,7 @@ __all__ = [
     "OBS_LEN",
     "PPN",
     "WEIGHTS_DIR",
+    "WEIGHT_SETS",
     "TrainConfig",
     "TrainResult",
     "baseline_cv",
@@ -66,6 +73,7 @@ __all__ = [
     "init_esn",
     "init_ppn",
     "load_card",
+    "load_networks",
     "load_pretrained",
     "loss_fn",
     "losses",
@@ -79,6 +87,8 @@ __all__ = [
     "train",
     "train_holdout",
     "trajectory_metrics",
+    "weight_set_root",
     "weights_path",
+    "weights_source",
     "zonotope_metrics",
 ]

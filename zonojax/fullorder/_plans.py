@@ -31,11 +31,12 @@ def to_start_frame(states) -> np.ndarray:
 
 def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: str = "sgan",
                   holdout: str = "univ", v_max: float = 0.6, seed: int = 0,
-                  progress: bool = True):
+                  progress: bool = True, weights: str = "pretrained"):
     """Run ``n_trials`` closed-loop ESN-MPC navigation trials (``zonojax.sim``: the paper's
-    arena, ``pedestrians`` of the ``crowd`` model, shipped ``holdout`` weights) for
-    ``steps`` steps and return ``(plans, result)``: the robot's executed LIP states
-    ``(n_trials, steps + 1, 4)`` in their start frames, and the navigation result.
+    arena, ``pedestrians`` of the ``crowd`` model, ``holdout``'s networks of the weight set
+    ``weights``, ``zonojax.models.load_networks``) for ``steps`` steps and return
+    ``(plans, result)``: the robot's executed LIP states ``(n_trials, steps + 1, 4)`` in
+    their start frames, and the navigation result.
 
     ``v_max`` (m/s) caps the planner's sagittal velocity (the LIP bound, 1.0 m/s in the
     paper) at what the full-order walking controller is validated for. Keep ``steps`` short
@@ -47,7 +48,7 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     import jax
 
     from zonojax import lip, mpc
-    from zonojax.models import load_pretrained
+    from zonojax.models import load_networks
     from zonojax.sim import env as E
     from zonojax.sim import evaluate as V
 
@@ -55,8 +56,9 @@ def esn_mpc_plans(n_trials: int, steps: int, *, pedestrians: int = 15, crowd: st
     params = dataclasses.replace(base, v_bounds=(base.v_bounds[0], float(v_max)))
     cfg = mpc.MPCConfig(lip=params)
     env = E.EnvConfig(n_pedestrians=pedestrians, n_steps=steps, lip=params)
-    planner = V.esn_mpc(load_pretrained("ppn", holdout), load_pretrained("esn", holdout),
-                        config=cfg)
+    nets = load_networks(holdout, weights)
+    planner = V.esn_mpc(nets["ppn"], nets["esn"], config=cfg,
+                        name=V.planner_label("esn_mpc", weights))
     res = V.run_trials(env, V.make_crowd(crowd, holdout), planner, jax.random.PRNGKey(seed),
                        n_trials, progress=progress, label="[esn-mpc plans] ")
     return to_start_frame(np.asarray(res.trajectory.robot)), res

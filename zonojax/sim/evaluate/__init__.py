@@ -35,6 +35,7 @@ from zonojax.sim.evaluate._registry import (
     BASELINES,
     CLEARANCE_GROWTH,
     CROWDS,
+    NETWORK_PLANNERS,
     PLANNERS,
     PREDICTION_INFLATION,
     RECOVERY_HORIZON,
@@ -43,6 +44,7 @@ from zonojax.sim.evaluate._registry import (
     esn_mpc_config,
     make_crowd,
     make_planner,
+    planner_label,
 )
 from zonojax.sim.evaluate._replay import (
     ReplayConfig,
@@ -59,6 +61,7 @@ __all__ = [
     "BASELINES",
     "CLEARANCE_GROWTH",
     "CROWDS",
+    "NETWORK_PLANNERS",
     "PLANNERS",
     "PREDICTION_INFLATION",
     "RECOVERY_HORIZON",
@@ -91,6 +94,7 @@ __all__ = [
     "make_crowd",
     "make_planner",
     "plan_info",
+    "planner_label",
     "prediction_containment",
     "replay_errors",
     "replay_trials",

@@ -8,6 +8,8 @@ import numpy as np
 PLANNER_COLORS = {
     "esn_mpc": "tab:cyan",
     "esn_mpc_decoupled": "tab:purple",
+    "esn_mpc+finetuned": "tab:blue",  # planner_label(name, "finetuned")
+    "esn_mpc_decoupled+finetuned": "tab:pink",
     "lip_mpc_cv": "tab:orange",
     "social_force_robot": "tab:gray",
     "goal_tracker": "tab:brown",

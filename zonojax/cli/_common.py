@@ -5,6 +5,22 @@ from __future__ import annotations
 import argparse
 
 from zonojax.data import HOLDOUTS  # noqa: F401 (the CLI's --holdout choices)
+from zonojax.models import WEIGHT_SETS
+
+WEIGHTS_HELP = ("'pretrained': the shipped PPN and ESN (zonojax/weights/); 'finetuned': ESN "
+                "fine-tuned through ESN-MPC (zonojax/weights/finetuned/, written by `zonojax "
+                "train esn-mpc --out zonojax/weights/finetuned`), with the pretrained PPN "
+                "unless that set has its own")
+
+
+def add_weights_argument(p, what: str, several: bool = False) -> None:
+    """``--weights`` (one of ``zonojax.models.WEIGHT_SETS``, default ``pretrained``; with
+    ``several``, one or more) on parser ``p``; ``what`` says what the networks are for."""
+    p.add_argument("--weights", choices=WEIGHT_SETS, metavar="SET",
+                   nargs="+" if several else None,
+                   default=["pretrained"] if several else "pretrained",
+                   help=f"weight set of {what} ({' | '.join(WEIGHT_SETS)}; default "
+                        f"pretrained): {WEIGHTS_HELP}")
 
 
 def model_parsers(sub, parent: str, help_text: str):

@@ -8,6 +8,8 @@ import sys
 import time
 from pathlib import Path
 
+from zonojax.cli._common import add_weights_argument
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -50,6 +52,8 @@ def register(subparsers) -> None:
                    help="crowd model for --plan-source esn-mpc")
     p.add_argument("--v-max", type=float, default=0.6,
                    help="ESN-MPC sagittal velocity cap for --plan-source esn-mpc, m/s")
+    add_weights_argument(p, "ESN-MPC's networks for --plan-source esn-mpc (the univ "
+                            "holdout's)")
     p.add_argument("--no-push", action="store_true", help="disable the random pushes")
     p.add_argument(
         "--no-lead-in", action="store_true",
@@ -143,9 +147,16 @@ def run(args) -> int:
         raise ValueError("--trials must be >= 1 and --steps >= 2")
     if args.plan is not None and args.plan_source != "random":
         raise ValueError("--plan and --plan-source esn-mpc are exclusive")
+    if args.weights != "pretrained" and args.plan_source != "esn-mpc":
+        raise ValueError(f"--weights {args.weights} chooses ESN-MPC's networks: it needs "
+                         "--plan-source esn-mpc")
     plans = None
     if args.plan is not None:  # before the model is loaded: a bad file fails at once
         plans = _load_plan(args.plan, args.trials, args.steps)
+    if args.plan_source == "esn-mpc":  # a missing fine-tuned ESN fails before the model loads
+        from zonojax.models import load_networks
+
+        load_networks("univ", args.weights)
     path = resolve_model_path(args.digit_model)
     record_every = None
     if args.clip is not None:
@@ -180,7 +191,8 @@ def run(args) -> int:
         from zonojax.fullorder import esn_mpc_plans
 
         plans, nav = esn_mpc_plans(args.trials, args.steps, pedestrians=args.pedestrians,
-                                 crowd=args.crowd, v_max=args.v_max, seed=args.seed)
+                                   crowd=args.crowd, v_max=args.v_max, seed=args.seed,
+                                   weights=args.weights)
     tc = TrialConfig(push_force=0.0 if args.no_push else TrialConfig().push_force,
                      lead_in=not args.no_lead_in)
     if args.clip is not None:
@@ -215,7 +227,8 @@ def run(args) -> int:
     if args.plan is None and args.plan_source == "random":
         metrics.update(speed_mps=args.speed, max_turn_deg=args.max_turn_deg)
     elif args.plan_source == "esn-mpc":
-        metrics.update(pedestrians=args.pedestrians, crowd=args.crowd, v_max_mps=args.v_max)
+        metrics.update(pedestrians=args.pedestrians, crowd=args.crowd, v_max_mps=args.v_max,
+                       weights=args.weights)
     if args.clip is not None:
         from zonojax.fullorder import render_clip
 

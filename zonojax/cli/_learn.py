@@ -34,7 +34,9 @@ def register(sub) -> None:
     p.add_argument("--out", default=None,
                    help="weights root to write <out>/esn/<holdout>.msgpack + .json into "
                         "(default: runs/esn-mpc in the working directory; never the "
-                        "package's weights unless named here)")
+                        "package's weights unless named here; the package's "
+                        "zonojax/weights/finetuned is the set that `--weights finetuned` "
+                        "of navigate / plan / full-order reads)")
     p.add_argument("--blas-threads", type=positive_int, default=1,
                    help="threads of the OpenBLAS behind jaxlib's LAPACK (the KKT solves): 1 "
                         "by default, as its busy-waiting pool slows the gradient many-fold "

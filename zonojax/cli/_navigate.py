@@ -7,6 +7,13 @@ and hard pedestrian constraints that keep the safety distance d between the plan
 positions and the predicted pedestrian zonotopes, Definition 1), 4 trials per crowd size,
 and prints the results table; ``--trials 10`` is the paper's protocol, ``--paper-constraints``
 the paper's set-against-set rows softened by the authors' penalty of 100.
+
+``--weights pretrained finetuned`` runs every planner with networks (``esn_mpc``,
+``esn_mpc_decoupled``) once per weight set on the same trials (the same seeds; in replay,
+the same scenes, each with its own holdout's networks); the results are labelled
+``zonojax.sim.evaluate.planner_label``: ``esn_mpc`` (pretrained, as before) and
+``esn_mpc+finetuned``, and each records its ``weights``. LIP-MPC-CV and the social-force
+robot have no networks and run once (``weights`` null).
 """
 
 from __future__ import annotations
@@ -18,8 +25,16 @@ import sys
 import time
 
 from zonojax.cli._common import HOLDOUTS as _DATA_HOLDOUTS
-from zonojax.cli._common import nonnegative_int, positive_int
-from zonojax.sim.evaluate import BASELINES, CROWDS, PLANNERS, make_crowd, make_planner
+from zonojax.cli._common import add_weights_argument, nonnegative_int, positive_int
+from zonojax.sim.evaluate import (
+    BASELINES,
+    CROWDS,
+    NETWORK_PLANNERS,
+    PLANNERS,
+    make_crowd,
+    make_planner,
+    planner_label,
+)
 from zonojax.utils import machine_info
 
 HOLDOUTS = ("univ",) + tuple(h for h in _DATA_HOLDOUTS if h != "univ")  # univ first: the default
@@ -43,7 +58,12 @@ def register(sub) -> None:
     p.add_argument("--steps", type=positive_int, default=100,
                    help="steps per trial (0.4 s each; >= 1)")
     p.add_argument("--holdout", default="univ", choices=HOLDOUTS,
-                   help="which shipped weights (trained without this scene)")
+                   help="which holdout's networks (trained without this scene), in each "
+                        "--weights set; replay uses each scene's own")
+    add_weights_argument(p, "the ESN-MPC planners' networks (one or both: with both, "
+                            "esn_mpc and esn_mpc_decoupled run once per set on the same "
+                            "trials, as esn_mpc and esn_mpc+finetuned; planners without "
+                            "networks run once)", several=True)
     p.add_argument("--capacity", type=positive_int, default=30,
                    help="pedestrians the planner takes (nearest sensed first; >= 1)")
     p.add_argument("--paper-constraints", action="store_true",
@@ -100,8 +120,8 @@ def _fmt(x, spec):
     return "-" if x is None else format(x, spec)
 
 
-def _row(e: dict) -> str:
-    return (f"{e['crowd']:17s} {e['planner']:19s} {e['pedestrians']:4d} {e['trials']:6d} "
+def _row(e: dict, width: int = 19) -> str:
+    return (f"{e['crowd']:17s} {e['planner']:{width}s} {e['pedestrians']:4d} {e['trials']:6d} "
             f"{_fmt(100 * e['success_rate'], '7.0f')} {_fmt(100 * e['collision_rate'], '6.0f')} "
             f"{_fmt(100 * e['robot_caused_collision_rate'], '6.0f')} "
             f"{_fmt(e['steps_to_goal_median'], '6.0f')} {_fmt(e['velocity_median'], '6.2f')} "
@@ -131,9 +151,19 @@ def _lanes(args):
     return args.lanes or None
 
 
-HEADER = (f"{'crowd':17s} {'planner':19s} {'peds':>4s} {'trials':>6s} {'success%':>7s} "
-          f"{'coll%':>6s} {'robot%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} "
-          f"{'solve Hz':>8s} {'wall s':>7s}  planner statuses (steps)")
+def _header(width: int = 19) -> str:
+    return (f"{'crowd':17s} {'planner':{width}s} {'peds':>4s} {'trials':>6s} {'success%':>7s} "
+            f"{'coll%':>6s} {'robot%':>6s} {'steps':>6s} {'v m/s':>6s} {'min d m':>7s} "
+            f"{'solve Hz':>8s} {'wall s':>7s}  planner statuses (steps)")
+
+
+HEADER = _header()
+
+
+def _width(runs) -> int:
+    """The planner column: 19 characters, more for a longer label
+    (``esn_mpc_decoupled+finetuned``)."""
+    return max([19] + [len(r[0]) for r in runs])
 
 
 def run(args) -> int:
@@ -175,24 +205,25 @@ def run(args) -> int:
     from zonojax.sim import evaluate as V
 
     planners = list(dict.fromkeys(args.planners + (list(BASELINES) if args.baselines else [])))
+    runs = _runs(planners, args.weights)
     n_max = max(args.pedestrians)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
                                                                  flush=True))
     lanes = _lanes(args)
     t_start = time.perf_counter()
     log(f"zonojax navigate: {args.trials} trials x {args.steps} steps, pedestrians "
-        f"{args.pedestrians}, crowd {args.crowd}, planners {planners}, "
+        f"{args.pedestrians}, crowd {args.crowd}, planners {[r[0] for r in runs]}, "
         f"{len(jax.devices())} {jax.devices()[0].platform} device(s), ESN-MPC "
         + (f"work queue of {lanes} lanes" if lanes else "lockstep"))
     entries, groups, npz = [], [], {}
     fig_runs = {}
+    # every planner (and so every weight set's networks) before any trial: a missing
+    # fine-tuned ESN is an error at once, not after the pretrained runs
+    built = {label: _planner(args, pl, args.holdout, w, lanes) for label, pl, w in runs}
     for crowd_name in args.crowd:
         crowd = make_crowd(crowd_name, args.holdout)
-        for pl_name in planners:
-            planner = make_planner(pl_name, args.holdout, args.capacity, args.ped_penalty,
-                                   args.safety_margin, lanes, args.plan_distance,
-                                   speed_inflation=args.speed_inflation,
-                                   recovery_hysteresis=args.recovery_hysteresis)
+        for pl_name, base, weights in runs:
+            planner = built[pl_name]
             for n in args.pedestrians:
                 env = E.EnvConfig(n_pedestrians=n, max_pedestrians=n_max, n_steps=args.steps,
                                   safety_distance=args.safety_distance)
@@ -208,6 +239,7 @@ def run(args) -> int:
                 s = res.summary(med)
                 e = {
                     "pedestrians": n, "crowd": crowd_name, "planner": pl_name,
+                    "weights": weights, "networks": _sources(base, args.holdout, weights),
                     "trials": args.trials, "success_rate": s["success_rate"],
                     "collision_rate": s["collision_rate"],
                     "robot_caused_collision_rate": s["robot_caused_collision_rate"],
@@ -217,8 +249,8 @@ def run(args) -> int:
                     "solve_hz_median": s.get("solve_hz", {}).get("median"),
                     "wall_s": res.run_s, "compile_s": res.compile_s, "summary": s,
                 }
-                if pl_name == "esn_mpc":
-                    e.update(_safety(args, res))
+                if base == "esn_mpc":
+                    e.update(_safety(args, res, args.holdout, weights))
                 entries.append(e)
                 m = res.metrics
                 groups.append({
@@ -238,9 +270,10 @@ def run(args) -> int:
                     if med is not None:
                         npz[tag + "solve_time_s"] = med
                 fig_runs[(crowd_name, pl_name, n)] = (env, planner, res)
-    print(HEADER)
+    width = _width(runs)
+    print(_header(width))
     for e in entries:
-        print(_row(e))
+        print(_row(e, width))
     total = time.perf_counter() - t_start
     print(f"total {total:.1f} s (compile included); solve Hz = 1 / median single-solve wall "
           f"time on recorded observations; d = {args.safety_distance} m")
@@ -251,7 +284,8 @@ def run(args) -> int:
                                                      "safety_margin", "paper_constraints",
                                                      "plan_distance", "speed_inflation",
                                                      "recovery_hysteresis")},
-           "planners": planners, "machine": machine_info(), "total_s": total}
+           "planners": [r[0] for r in runs], "machine": machine_info(), "total_s": total}
+    out["config"]["weights"] = list(args.weights)
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
     if args.json:
         _write_json(args.json, out)
@@ -260,22 +294,50 @@ def run(args) -> int:
         np.savez_compressed(args.npz, **npz)
         print(f"wrote {args.npz}")
     if args.out:
-        _figures(args, groups, fig_runs, planners)
+        _figures(args, groups, fig_runs, [r[0] for r in runs])
     return 0
 
 
-def _safety(args, res, holdout=None) -> dict:
-    """ESN-MPC's prediction containment and first-contact breakdown for the JSON."""
-    from zonojax.models import load_pretrained
+def _runs(planners, weight_sets) -> list[tuple[str, str, str | None]]:
+    """``(label, planner, weights)`` for each run: a planner with networks once per weight
+    set (``planner_label``), the others once (``weights`` ``None``)."""
+    weight_sets = list(dict.fromkeys(weight_sets))
+    out = []
+    for pl in planners:
+        for w in (weight_sets if pl in NETWORK_PLANNERS else [None]):
+            out.append((planner_label(pl, w), pl, w))
+    return out
+
+
+def _planner(args, name, holdout, weights, lanes):
+    return make_planner(name, holdout, args.capacity, args.ped_penalty, args.safety_margin,
+                        lanes, args.plan_distance, speed_inflation=args.speed_inflation,
+                        recovery_hysteresis=args.recovery_hysteresis,
+                        weights=weights or "pretrained")
+
+
+def _sources(name, holdout, weights):
+    """The weight set each network of the run came from (``None`` without networks): a
+    fine-tuned set without its own PPN runs the pretrained PPN."""
+    from zonojax.models import weights_source
+
+    if weights is None:
+        return None
+    return {net: weights_source(net, holdout, weights) for net in ("ppn", "esn")}
+
+
+def _safety(args, res, holdout, weights="pretrained") -> dict:
+    """ESN-MPC's prediction containment and first-contact breakdown for the JSON, with the
+    networks (``holdout``, weight set ``weights``) of the planner that made ``res``."""
+    from zonojax.models import load_networks
     from zonojax.mpc import STATUS_NAMES
     from zonojax.sim import evaluate as V
 
-    h = holdout or args.holdout
     cfg = V.esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
                            speed_inflation=args.speed_inflation,
                            recovery_hysteresis=args.recovery_hysteresis)
-    cont = V.prediction_containment(res, load_pretrained("ppn", h), load_pretrained("esn", h),
-                                    cfg)
+    nets = load_networks(holdout, weights)
+    cont = V.prediction_containment(res, nets["ppn"], nets["esn"], cfg)
     contacts = V.first_contacts(res, cont)
     return {"prediction_miss_rate": cont["miss_rate"],
             "prediction_miss_rate_inflated": cont["miss_rate_inflated"],
@@ -346,6 +408,7 @@ def run_replay(args) -> int:
         if h not in HOLDOUTS:
             raise ValueError(f"unknown scene {h!r}; expected some of {HOLDOUTS} or 'all'")
     planners = list(dict.fromkeys(args.planners + (list(BASELINES) if args.baselines else [])))
+    runs = _runs(planners, args.weights)
     env = E.EnvConfig(safety_distance=args.safety_distance)
     # read every scene first: a held-out test split with no pedestrian the robot can replace
     # is a clear error before any planner is built (not an empty table)
@@ -361,23 +424,23 @@ def run_replay(args) -> int:
                 f"than {rc.min_travel} m")
         scene_sets[h] = read
     rows = []
-    hdr = (f"{'scene':8s} {'file':16s} {'planner':19s} {'trials':>6s} {'ADE m':>6s} "
+    w = _width(runs)
+    hdr = (f"{'scene':8s} {'file':16s} {'planner':{w}s} {'trials':>6s} {'ADE m':>6s} "
            f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'robot%':>6s} {'min d m':>7s} "
            f"{'wall s':>7s}")
     t_start = time.perf_counter()
     for h in scenes:
-        for pl_name in planners:
+        for pl_name, base, weights in runs:
+            tag = {"planner": pl_name, "weights": weights}
             try:
-                # the weights trained without h
-                planner = make_planner(pl_name, h, args.capacity, args.ped_penalty,
-                                       args.safety_margin, _lanes(args), args.plan_distance,
-                                       speed_inflation=args.speed_inflation,
-                                       recovery_hysteresis=args.recovery_hysteresis)
+                # the networks trained without h (of the weight set)
+                planner = _planner(args, base, h, weights, _lanes(args))
             except FileNotFoundError as err:
                 print(f"skipping {h} / {pl_name}: {err}", file=sys.stderr)
-                rows.append({"scene": h, "file": "-", "planner": pl_name, "trials": 0,
+                rows.append({"scene": h, "file": "-", **tag, "trials": 0,
                              "skipped": str(err)})
                 continue
+            tag["networks"] = _sources(base, h, weights)
             per_all = []
             wall = 0.0
             for scene in scene_sets[h]:
@@ -389,20 +452,21 @@ def run_replay(args) -> int:
                 wall += res.run_s + res.compile_s
                 per_all.append(per)
                 s = V.summarize_replay(per)
-                rows.append({"scene": h, "file": scene.name, "planner": pl_name, **s,
+                rows.append({"scene": h, "file": scene.name, **tag, **s,
                              "wall_s": res.run_s, "compile_s": res.compile_s})
             if len(per_all) > 1:
                 import numpy as np
 
                 merged = {k: np.concatenate([p[k] for p in per_all]) for k in per_all[0]}
-                rows.append({"scene": h, "file": "all", "planner": pl_name,
+                rows.append({"scene": h, "file": "all", **tag,
                              **V.summarize_replay(merged), "wall_s": wall, "compile_s": 0.0})
     print(hdr)
     for r in rows:
         if r.get("skipped"):
-            print(f"{r['scene']:8s} {'-':16s} {r['planner']:19s} skipped: no weights")
+            print(f"{r['scene']:8s} {'-':16s} {r['planner']:{w}s} skipped: no weights "
+                  f"({r['weights'] or 'pretrained'})")
             continue
-        print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:19s} {r['trials']:6d} "
+        print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:{w}s} {r['trials']:6d} "
               f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {100 * r['success_rate']:8.0f} "
               f"{100 * r['collision_rate']:6.0f} {100 * r['robot_caused_collision_rate']:6.0f} "
               f"{_fmt(r['min_distance_median'], '7.2f')} "
@@ -411,7 +475,8 @@ def run_replay(args) -> int:
     print(f"total {total:.1f} s; ADE/FDE: robot path vs the replaced person's real path "
           f"(mean over trials); d = {args.safety_distance} m")
     if args.json:
-        _write_json(args.json, {"replay": rows, "planners": planners, "machine": machine_info(),
+        _write_json(args.json, {"replay": rows, "planners": [r[0] for r in runs],
+                                "weights": list(args.weights), "machine": machine_info(),
                                 "total_s": total})
         print(f"wrote {args.json}")
     return 0

@@ -24,10 +24,16 @@ typo); ``max_pedestrians`` is an integer >= the number of pedestrians; the numer
 options get ``MPCConfig``'s checks (``ped_penalty`` null or > 0, ``sensing_radius`` null or
 > 0, ``safety_margin`` finite, ``max_iter`` an integer >= 1).
 
-Output JSON: ``status`` (string), ``u`` (N x 2), ``x`` ((N+1) x 4), ``ego_zonotopes`` and
-``ped_zonotopes`` as ``{centers, generators}`` (generators 2 x n_g per zonotope;
-pedestrians indexed like the scenario), ``margins`` (every constraint value, <= 0 when
-satisfied), ``solve_time_s`` (after compilation), ``compile_time_s``, ``stats``.
+``--weights pretrained|finetuned`` picks the weight set of the networks (``zonojax.models``'s
+``WEIGHT_SETS``; default pretrained): ``finetuned`` reads ESN (and PPN, if the set has its
+own) from ``zonojax/weights/finetuned/``, is an error with ``"networks": "demo"``, and never
+falls back to the demo networks.
+
+Output JSON: ``networks`` (``"pretrained"``, ``"finetuned"`` or ``"demo"``), ``status``
+(string), ``u`` (N x 2), ``x`` ((N+1) x 4), ``ego_zonotopes`` and ``ped_zonotopes`` as
+``{centers, generators}`` (generators 2 x n_g per zonotope; pedestrians indexed like the
+scenario), ``margins`` (every constraint value, <= 0 when satisfied), ``solve_time_s``
+(after compilation), ``compile_time_s``, ``stats``.
 """
 
 from __future__ import annotations
@@ -35,6 +41,8 @@ from __future__ import annotations
 import json
 import math
 from importlib import resources
+
+from zonojax.cli._common import add_weights_argument
 
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
                 "sensing_radius", "max_iter", "polish", "safety_distance",
@@ -53,6 +61,8 @@ def register(sub) -> None:
     p.add_argument("--scenario", default=None,
                    help="scenario JSON (default: the built-in zonojax/scenarios/example.json)")
     p.add_argument("--json", default=None, help="write the plan here")
+    add_weights_argument(p, "the networks (with the scenario's networks 'pretrained' or "
+                            "unset; 'finetuned' never falls back to the demo networks)")
     p.set_defaults(func=run)
 
 
@@ -162,12 +172,22 @@ def parse_scenario(data) -> dict:
     return {"x0": x0, "goal": goal, "pedestrians": hist, "options": options}
 
 
-def _networks(kind, holdout):
+def _networks(kind, holdout, weights="pretrained"):
+    """``(ppn, esn, name)``: the scenario's ``networks`` (``kind``) of weight set
+    ``weights``; ``name`` is the weight set, or ``"demo"``."""
     from zonojax import models
     from zonojax.mpc import demo_params
 
     if kind not in (None, "pretrained", "demo"):
         raise ValueError(f"scenario option 'networks' must be 'pretrained' or 'demo', got {kind!r}")
+    if weights not in models.WEIGHT_SETS:
+        raise ValueError(f"--weights must be one of {models.WEIGHT_SETS}, got {weights!r}")
+    if weights != "pretrained":
+        if kind == "demo":
+            raise ValueError(f"--weights {weights} contradicts the scenario option "
+                             "'networks': 'demo' (the demo networks have no weight sets)")
+        nets = models.load_networks(holdout, weights)  # no demo fallback: errors say why
+        return nets["ppn"], nets["esn"], weights
     if kind != "demo" and hasattr(models, "load_pretrained"):
         try:
             return models.load_pretrained("ppn", holdout), models.load_pretrained("esn", holdout), \
@@ -181,8 +201,9 @@ def _networks(kind, holdout):
     return ppn, esn, "demo"
 
 
-def plan(scenario: dict) -> dict:
-    """Solve a parsed scenario; returns the output dict described in the module docstring."""
+def plan(scenario: dict, weights: str = "pretrained") -> dict:
+    """Solve a parsed scenario with the networks of weight set ``weights`` (``--weights``);
+    returns the output dict described in the module docstring."""
     import time
 
     import jax
@@ -196,7 +217,7 @@ def plan(scenario: dict) -> dict:
     cfg_kw = {key: opts[key] for key in _CONFIG_KEYS if key in opts}
     cfg_kw.setdefault("polish", True)
     config = mpc.MPCConfig(**cfg_kw)
-    ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"))
+    ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"), weights)
     hist = np.asarray(scenario["pedestrians"], float).reshape(n, 8, 2)
     problem = mpc.make_problem(scenario["x0"], scenario["goal"], hist, ppn, esn,
                                max_pedestrians=p_max)
@@ -249,7 +270,7 @@ def run(args) -> int:
         data = json.loads(text)
     except json.JSONDecodeError as err:
         raise ValueError(f"{source} is not valid JSON: {err}") from err
-    out = plan(parse_scenario(data))
+    out = plan(parse_scenario(data), args.weights)
     print(f"plan ({source}): status {out['status']}, cost {out['stats']['cost']:.4f}, "
           f"max violation {out['stats']['max_violation']:.2e}, "
           f"{out['stats']['iterations']} iterations, solve {1e3 * out['solve_time_s']:.2f} ms "

@@ -340,3 +340,106 @@ def test_load_pretrained_names_a_bad_file(tmp_path):
     with pytest.raises(ValueError, match=r"parameter shapes differ: .*E_ped.*\(3, 32\) "
                                          r"\(expected \(16, 32\)\)"):
         load_pretrained("ppn", "univ", tmp_path)
+
+
+# -- weight sets: pretrained | finetuned ---------------------------------------------------
+
+def _leaves_equal(a, b) -> bool:
+    la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+    return len(la) == len(lb) > 0 and all(
+        np.asarray(x).shape == np.asarray(y).shape and np.array_equal(x, y)
+        for x, y in zip(la, lb))
+
+
+@pytest.fixture
+def finetuned_root(tmp_path, monkeypatch):
+    """An empty fine-tuned root in place of the package's ``weights/finetuned``."""
+    import zonojax.models._pretrained as P
+
+    root = tmp_path / "finetuned"
+    monkeypatch.setattr(P, "FINETUNED_DIR", root)
+    return root
+
+
+def _moved(params, delta):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x) + np.float32(delta), params)
+
+
+def test_finetuned_weights_are_read_from_the_finetuned_root(finetuned_root):
+    from zonojax.models import (
+        load_networks,
+        save_weights,
+        weight_set_root,
+        weights_path,
+        weights_source,
+    )
+
+    assert weight_set_root("finetuned") == finetuned_root
+    esn = _moved(load_pretrained("esn", "univ"), 0.01)
+    card = {"net": "esn-mpc", "holdout": "univ", "val_loss": 0.25}
+    path = save_weights("esn", "univ", esn, card, finetuned_root)  # as `train esn-mpc` does
+    assert path == weights_path("esn", "univ", weights="finetuned")
+    got = load_pretrained("esn", "univ", weights="finetuned")
+    assert _leaves_equal(got, esn)
+    assert not _leaves_equal(got, load_pretrained("esn", "univ"))
+    assert load_card("esn", "univ", weights="finetuned") == card
+    # no PPN in the set: the pretrained PPN (and its card)
+    assert weights_source("ppn", "univ", "finetuned") == "pretrained"
+    assert weights_source("esn", "univ", "finetuned") == "finetuned"
+    ppn = load_pretrained("ppn", "univ", weights="finetuned")
+    assert _leaves_equal(ppn, load_pretrained("ppn", "univ"))
+    assert load_card("ppn", "univ", weights="finetuned") == load_card("ppn", "univ")
+    nets = load_networks("univ", "finetuned")
+    assert _leaves_equal(nets["esn"], esn) and _leaves_equal(nets["ppn"], ppn)
+    # a set with its own PPN uses it
+    own = _moved(ppn, -0.02)
+    save_weights("ppn", "univ", own, card, finetuned_root)
+    assert weights_source("ppn", "univ", "finetuned") == "finetuned"
+    assert _leaves_equal(load_pretrained("ppn", "univ", weights="finetuned"), own)
+    assert _leaves_equal(load_networks("univ", "finetuned")["ppn"], own)
+    # the default is unchanged: the pretrained set
+    assert _leaves_equal(load_networks("univ")["esn"], load_pretrained("esn", "univ"))
+    # an explicit root wins over weights
+    from zonojax.models import WEIGHTS_DIR
+
+    assert _leaves_equal(load_pretrained("esn", "univ", WEIGHTS_DIR, weights="finetuned"),
+                         load_pretrained("esn", "univ"))
+    assert weights_path("esn", "univ", WEIGHTS_DIR, "finetuned") == weights_path("esn", "univ")
+
+
+def test_missing_finetuned_esn_names_the_file_and_the_command(finetuned_root):
+    from zonojax.models import load_networks
+
+    want = finetuned_root / "esn" / "zara1.msgpack"
+    cmd = f"`zonojax train esn-mpc --holdout zara1 --out {finetuned_root}`"
+    for load in (lambda: load_pretrained("esn", "zara1", weights="finetuned"),
+                 lambda: load_networks("zara1", "finetuned")):
+        with pytest.raises(FileNotFoundError) as err:
+            load()
+        msg = str(err.value)
+        assert msg.startswith(f"no fine-tuned ESN weights at {want};") and cmd in msg, msg
+    with pytest.raises(FileNotFoundError, match="no fine-tuned ESN weight card at "
+                                                + str(want.with_suffix(".json"))):
+        load_card("esn", "zara1", weights="finetuned")
+    # PPN alone never fails for a missing set: it is the pretrained one
+    assert _leaves_equal(load_pretrained("ppn", "zara1", weights="finetuned"),
+                         load_pretrained("ppn", "zara1"))
+    # with an explicit root there is no fallback and no fine-tuning hint
+    with pytest.raises(FileNotFoundError, match=r"no weights at .*ppn/univ.msgpack; train "
+                                                r"them with `zonojax train ppn"):
+        load_pretrained("ppn", "univ", finetuned_root, weights="finetuned")
+
+
+def test_unknown_weight_set_lists_the_choices(tmp_path):
+    from zonojax.models import WEIGHT_SETS, load_networks, weight_set_root, weights_path
+
+    assert WEIGHT_SETS == ("pretrained", "finetuned")
+    msg = r"unknown weights 'tuned'; expected one of \('pretrained', 'finetuned'\)"
+    for call in (lambda: load_pretrained("esn", "univ", weights="tuned"),
+                 lambda: load_pretrained("esn", "univ", tmp_path, weights="tuned"),
+                 lambda: load_card("ppn", "univ", weights="tuned"),
+                 lambda: load_networks("univ", "tuned"),
+                 lambda: weights_path("esn", "univ", weights="tuned"),
+                 lambda: weight_set_root("tuned")):
+        with pytest.raises(ValueError, match=msg):
+            call()

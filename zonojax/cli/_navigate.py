@@ -426,7 +426,7 @@ def run_replay(args) -> int:
     rows = []
     w = _width(runs)
     hdr = (f"{'scene':8s} {'file':16s} {'planner':{w}s} {'trials':>6s} {'ADE m':>6s} "
-           f"{'FDE m':>6s} {'success%':>8s} {'coll%':>6s} {'robot%':>6s} {'min d m':>7s} "
+           f"{'FDE m':>6s} {'floor m':>7s} {'success%':>8s} {'coll%':>6s} {'robot%':>6s} {'min d m':>7s} "
            f"{'wall s':>7s}")
     t_start = time.perf_counter()
     for h in scenes:
@@ -467,13 +467,16 @@ def run_replay(args) -> int:
                   f"({r['weights'] or 'pretrained'})")
             continue
         print(f"{r['scene']:8s} {r['file']:16s} {r['planner']:{w}s} {r['trials']:6d} "
-              f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {100 * r['success_rate']:8.0f} "
+              f"{r['ade_mean']:6.2f} {r['fde_mean']:6.2f} {r['ade_floor_mean']:7.2f} "
+              f"{100 * r['success_rate']:8.0f} "
               f"{100 * r['collision_rate']:6.0f} {100 * r['robot_caused_collision_rate']:6.0f} "
               f"{_fmt(r['min_distance_median'], '7.2f')} "
               f"{r['wall_s']:7.1f}")
     total = time.perf_counter() - t_start
     print(f"total {total:.1f} s; ADE/FDE: robot path vs the replaced person's real path "
-          f"(mean over trials); d = {args.safety_distance} m")
+          f"(mean over trials); floor: the ADE of a follower walking that path at most at "
+          f"the LIP's steady top speed ({V.steady_top_speed(env.lip):.2f} m/s); "
+          f"d = {args.safety_distance} m")
     if args.json:
         _write_json(args.json, {"replay": rows, "planners": [r[0] for r in runs],
                                 "weights": list(args.weights), "machine": machine_info(),

@@ -319,3 +319,20 @@ def test_navigate_perturbed_finetuned_esn_changes_the_run(identical_sets, tmp_pa
     assert np.abs(got["traj_robot"][:, 1:, :2] - ref["traj_robot"][:, 1:, :2]).max() > 1e-2
     assert np.abs(got["traj_u"] - ref["traj_u"]).max() > 1e-2
     assert np.abs(got["traj_cost"] - ref["traj_cost"]).max() > 1e-3
+
+
+def test_navigate_notes_a_finetuned_esn_run_in_another_planner():
+    """The shipped fine-tuned ESN was trained through the paper's rows (its card): running
+    it in the default ESN-MPC (Definition 1) is noted, in the paper's rows it is not."""
+    import types
+
+    from zonojax.cli._navigate import _trained_for_note
+    from zonojax.models import load_card
+
+    assert load_card("esn", "univ", weights="finetuned")["planner"] == "paper"
+    default = types.SimpleNamespace(plan_distance=0.5)
+    paper = types.SimpleNamespace(plan_distance=None)
+    note = _trained_for_note(default, "univ", "finetuned")
+    assert note and "paper's pedestrian rows" in note and "Definition 1" in note
+    assert _trained_for_note(paper, "univ", "finetuned") is None
+    assert _trained_for_note(default, "univ", "pretrained") is None

@@ -309,7 +309,31 @@ def _runs(planners, weight_sets) -> list[tuple[str, str, str | None]]:
     return out
 
 
+def _trained_for_note(args, holdout, weights) -> str | None:
+    """A line for stderr when a fine-tuned ESN runs in another ESN-MPC than the one it was
+    trained through (its card's ``planner``), else ``None``."""
+    if weights != "finetuned":
+        return None
+    from zonojax.models import load_card
+
+    try:
+        trained = load_card("esn", holdout, weights="finetuned").get("planner")
+    except FileNotFoundError:
+        return None
+    running = "paper" if args.plan_distance is None else "safety"
+    if trained in (None, running):
+        return None
+    rows = {"paper": "the paper's pedestrian rows (--paper-constraints --hard-constraints)",
+            "safety": "Definition 1's rows (navigate's default)"}
+    return (f"note: the fine-tuned ESN of {holdout} was trained through ESN-MPC with "
+            f"{rows.get(trained, trained)}; this run's ESN-MPC uses {rows[running]} "
+            "(docs/learning.md has the measured effect)")
+
+
 def _planner(args, name, holdout, weights, lanes):
+    note = _trained_for_note(args, holdout, weights)
+    if note and name in NETWORK_PLANNERS:
+        print(note, file=sys.stderr)
     return make_planner(name, holdout, args.capacity, args.ped_penalty, args.safety_margin,
                         lanes, args.plan_distance, speed_inflation=args.speed_inflation,
                         recovery_hysteresis=args.recovery_hysteresis,

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from zonojax import models, mpc
+from zonojax import lip, models, mpc
 from zonojax.mpc import _nlp as NLP
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
@@ -117,7 +117,7 @@ def test_narrow_feasible_interval_solved_like_ipopt():
     hist = oldest[:, None, :] + step[:, None, :] * np.arange(8)[None, :, None]
     prob = mpc.make_problem(np.asarray(NARROW_X0), np.array([10.0, 10.0]), hist, pp, ep,
                             max_pedestrians=len(hist))
-    lo, hi = NLP.first_foot_box(CFG.lip, prob.x0[2], NLP.V_SLACK)
+    lo, hi = lip.foot_interval(CFG.lip, prob.x0[2], NLP.V_SLACK)
     feet = np.linspace(float(lo), float(hi), 4001)
 
     def worst(uf0):

@@ -251,7 +251,7 @@ def test_unavoidable_collision_returns_least_violating_first_step(nets):
     assert int(sol.status) == mpc.INFEASIBLE
     assert int(sol.stats.iterations) < CFG.max_iter
 
-    lo, hi = NLP.first_foot_box(CFG.lip, prob.x0[2], NLP.V_SLACK)
+    lo, hi = lip.foot_interval(CFG.lip, prob.x0[2], NLP.V_SLACK)
     feet = jnp.linspace(lo, hi, 2001)
 
     @jax.jit
@@ -381,7 +381,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     pp, ep = nets
     cfg = mpc.MPCConfig(grid_points=2)
     prob = mpc.random_problem(np.random.default_rng(151), pp, ep, 5, P, goal=(10.0, 5.0))
-    lo, hi = NLP.first_foot_box(cfg.lip, prob.x0[2], NLP.V_SLACK)
+    lo, hi = lip.foot_interval(cfg.lip, prob.x0[2], NLP.V_SLACK)
     feet = np.linspace(float(lo), float(hi), 401)
 
     @jax.jit

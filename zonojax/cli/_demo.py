@@ -61,8 +61,7 @@ def run(args) -> int:
     x0 = jnp.array([0.0, 0.0, 0.5, 0.0])
     # the foot placement that keeps 0.5 m/s from step to step (v+ = v); the LIP is unstable,
     # so float32 rounding grows ~3.5x a step: check loosely, over 8 steps
-    wt = params.omega * params.step_time
-    u_f = 0.5 * (math.cosh(wt) - 1.0) / (params.omega * math.sinh(wt))
+    u_f = lip.steady_foot(params, 0.5)
     us = jnp.tile(jnp.array([[u_f, math.radians(10.0)]]), (8, 1))
     xs = np.asarray(lip.rollout(params, x0, us))
     step_ok = np.allclose(xs[1], np.asarray(lip.step(params, x0, us[0])))

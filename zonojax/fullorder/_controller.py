@@ -24,6 +24,10 @@ joint PD with feedforward gravity compensation, not a QP-based whole-body contro
 * Standing: both legs in stance, pelvis horizontal target chosen to put the CoM over the feet.
 
 Time-based stepping (``step_time``), instantaneous support exchange.
+
+The ``cosh``/``sinh`` here are ALIP's (the CoM state part-way through a step, the measured
+``w``, the lateral axis), not the planner's step-to-step LIP, so they are written out here
+rather than taken from :mod:`zonojax.lip`'s closed form.
 """
 
 from __future__ import annotations

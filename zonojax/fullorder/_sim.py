@@ -38,7 +38,7 @@ from zonojax.fullorder._controller import (
 )
 from zonojax.fullorder._model import ModelConfig, load_model
 from zonojax.fullorder._plans import contact_times
-from zonojax.lip import LIPParams, rollout
+from zonojax.lip import LIPParams, foot_for_speed, rollout
 
 _MODEL_CONFIG = ModelConfig()
 _CONTROLLER_CONFIG = ControllerConfig()
@@ -256,8 +256,6 @@ def default_plans(
     steps = static_int(owner, "steps", steps, lo=1)
     if not isinstance(params, LIPParams):
         raise TypeError(f"{owner}: params must be a zonojax.lip.LIPParams, got {params!r}")
-    wt = params.omega * params.step_time
-    c, sh = math.cosh(wt), math.sinh(wt)
     v_c = _concrete_real(owner, "v", v)
     if v_c is not None:
         v_lo, v_hi = params.v_bounds
@@ -266,7 +264,7 @@ def default_plans(
                              f"m/s, got {v_c!r}")
         ramp_np = np.minimum(np.arange(1, steps + 1) / 4.0, 1.0) * v_c
         prev_np = np.concatenate([[0.0], ramp_np[:-1]])
-        u_np = (c * prev_np - ramp_np) / (params.omega * sh)
+        u_np = foot_for_speed(params, prev_np, ramp_np)
         f_lo, f_hi = params.u_f_bounds
         if u_np.min() < f_lo - _TOL or u_np.max() > f_hi + _TOL:
             raise ValueError(
@@ -282,7 +280,7 @@ def default_plans(
                              f"{turn_c!r}")
     ramp = jnp.minimum(jnp.arange(1, steps + 1) / 4.0, 1.0) * v
     v_prev = jnp.concatenate([jnp.zeros(1), ramp[:-1]])
-    u_f = (c * v_prev - ramp) / (params.omega * sh)
+    u_f = foot_for_speed(params, v_prev, ramp)
     k1, k2 = jax.random.split(key)
     seg = steps // 4 + 1
     turns = jax.random.uniform(k1, (trials, seg), minval=-max_turn, maxval=max_turn)

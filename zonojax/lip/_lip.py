@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 from zonojax._checks import finite_real, real_pair, shaped
 from zonojax.data import DT
+from zonojax.lip._closed_form import next_velocity
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,11 +72,16 @@ def _inputs(owner: str, name: str, u, trailing=(2,), batch: bool = True) -> jax.
 
 
 def sagittal_step(params: LIPParams, v: jax.Array, u_f: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Local sagittal displacement over one step and the next velocity: ``(dx, v+)``."""
+    """Local sagittal displacement over one step and the next velocity: ``(dx, v+)``
+    (m, m/s) for a velocity ``v`` (m/s) and a foot placement ``u_f`` (m).
+
+    ``dx`` is rounded as ``(v sinh(wT)) / w``, not as :func:`step_displacement`'s ``a v``
+    (``a = sinh(wT) / w``), which can differ from it in the last bit; kept so that
+    :func:`step` and :func:`rollout` give the numbers they always gave.
+    """
     wt = params.omega * params.step_time
     dx = v * math.sinh(wt) / params.omega + (1.0 - math.cosh(wt)) * u_f
-    v_next = math.cosh(wt) * v - params.omega * math.sinh(wt) * u_f
-    return dx, v_next
+    return dx, next_velocity(params, v, u_f)
 
 
 def step(params: LIPParams, x: jax.Array, u: jax.Array) -> jax.Array:

@@ -25,13 +25,11 @@ Z^k_q) <= 0`` (:func:`collision_rows`).
 
 from __future__ import annotations
 
-import math
 from functools import partial, wraps
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from zonojax import lip as lipmod
 from zonojax.mpc._nets import network_outputs, prepare
@@ -83,44 +81,14 @@ class Margins(NamedTuple):
     input: jax.Array
 
 
-def _lip_consts(lip: lipmod.LIPParams):
-    wt = lip.omega * lip.step_time
-    return math.sinh(wt) / lip.omega, 1.0 - math.cosh(wt)
-
-
-def rollout(lip: lipmod.LIPParams, x0, u):
-    """LIP states ``(N+1, 4)`` for inputs ``u: (N, 2)``, ``x0`` first.
-
-    The same numbers as :func:`zonojax.lip.rollout`, written in closed form (velocities
-    are linear in the foot placements, headings a cumulative sum) so that its derivatives
-    compile to a handful of vectorised operations.
-    """
-    n = u.shape[0]
-    wt = lip.omega * lip.step_time
-    ch, sh = math.cosh(wt), math.sinh(wt)
-    a, b = sh / lip.omega, 1.0 - ch
-    # v_q = ch^q v0 - omega sh sum_{j<q} ch^(q-1-j) uf_j
-    mv = np.zeros((n + 1, n))
-    for q in range(1, n + 1):
-        for j in range(q):
-            mv[q, j] = -lip.omega * sh * ch ** (q - 1 - j)
-    cv = np.array([ch**q for q in range(n + 1)])
-    low = np.tril(np.ones((n + 1, n)), -1)  # sum over j < q
-    dt = u.dtype
-    uf, ud = u[:, 0], u[:, 1]
-    v = jnp.asarray(cv, dt) * x0[2] + jnp.asarray(mv, dt) @ uf
-    th = x0[3] + jnp.asarray(low, dt) @ ud
-    dx = a * v[:-1] + b * uf
-    low = jnp.asarray(low, dt)
-    px = x0[0] + low @ (dx * jnp.cos(th[:-1]))
-    py = x0[1] + low @ (dx * jnp.sin(th[:-1]))
-    return jnp.stack([px, py, v, th], axis=-1)
+# the MPC's LIP rollout (``zonojax.mpc.rollout``): the closed form, whose derivatives compile
+# to a handful of vectorised operations
+rollout = lipmod.closed_form_rollout
 
 
 def first_displacement(lip, x0, u_f0):
     """The robot's first displacement ``(2,)`` (global axes) as a function of ``u_f0``."""
-    a, b = _lip_consts(lip)
-    dx = a * x0[2] + b * u_f0
+    dx = lipmod.step_displacement(lip, x0[2], u_f0)
     return dx * jnp.stack([jnp.cos(x0[3]), jnp.sin(x0[3])])
 
 
@@ -276,7 +244,7 @@ def input_bounds(ctx: Context, config: MPCConfig):
     # more than V_SLACK outside [v_min, v_max], past which the LIP cannot recover within
     # the input box. Widened by V_SLACK so that it stays inactive while the multipliers do
     # their job (a duplicate active constraint slows the augmented Lagrangian down).
-    lo0, hi0 = first_foot_box(lip, ctx.x0[2], V_SLACK)
+    lo0, hi0 = lipmod.foot_interval(lip, ctx.x0[2], V_SLACK)
     return lb.at[0].set(lo0.astype(dt)), ub.at[0].set(hi0.astype(dt))
 
 
@@ -302,39 +270,13 @@ def initial_guess(ctx: Context, config: MPCConfig, warm_start: WarmStart | None,
 V_SLACK = 0.02  # m/s
 
 
-def _braking_foot(lip, v):
-    """The ``u_f`` (clipped to its bounds) that brings ``v_1`` closest to zero."""
-    wt = lip.omega * lip.step_time
-    return jnp.clip(math.cosh(wt) * v / (lip.omega * math.sinh(wt)), *lip.u_f_bounds)
-
-
-def first_foot_box(lip, v0, slack=0.0):
-    """``[lo, hi]`` of ``u_f0`` that keeps ``v_1 = cosh(wT) v0 - w sinh(wT) u_f0`` within
-    ``lip.v_bounds`` widened by ``slack`` and ``u_f0`` within its own bounds. Empty only
-    when ``v0`` is already outside the recoverable range; then the braking foot (closest to
-    ``v_1 = 0``)."""
-    wt = lip.omega * lip.step_time
-    c, k = math.cosh(wt), lip.omega * math.sinh(wt)
-    v0 = jnp.where(jnp.isfinite(v0), v0, 0.0)
-    lo = jnp.maximum(lip.u_f_bounds[0], (c * v0 - lip.v_bounds[1] - slack) / k)
-    hi = jnp.minimum(lip.u_f_bounds[1], (c * v0 - lip.v_bounds[0] + slack) / k)
-    brake = _braking_foot(lip, v0)
-    empty = lo > hi
-    return jnp.where(empty, brake, lo), jnp.where(empty, brake, hi)
-
-
-def steady_foot(lip, v):
-    wt = lip.omega * lip.step_time
-    return v * (math.cosh(wt) - 1.0) / (lip.omega * math.sinh(wt))
-
-
 def cold_start(ctx: Context, config: MPCConfig):
     """Keep the current speed (clipped to the bounds) and turn towards the goal."""
     lip = config.lip
     v = jnp.clip(jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0), *lip.v_bounds)
     dth = jnp.where(jnp.isfinite(ctx.theta_goal - ctx.x0[3]), ctx.theta_goal - ctx.x0[3], 0.0)
     u_dth = jnp.clip(dth / config.horizon, *lip.u_dtheta_bounds)
-    u = jnp.stack([steady_foot(lip, v) * jnp.ones(()), u_dth])
+    u = jnp.stack([lipmod.steady_foot(lip, v) * jnp.ones(()), u_dth])
     u = jnp.broadcast_to(u, (config.horizon, 2))
     return jnp.clip(u, lip.u_lower, lip.u_upper)
 
@@ -342,13 +284,12 @@ def cold_start(ctx: Context, config: MPCConfig):
 def brake_plan(ctx: Context, config: MPCConfig):
     """Foot placements that bring the sagittal velocity to zero as fast as the box allows."""
     lip = config.lip
-    wt = lip.omega * lip.step_time
     v = jnp.where(jnp.isfinite(ctx.x0[2]), ctx.x0[2], 0.0)
     us = []
     for _ in range(config.horizon):
-        uf = _braking_foot(lip, v)
+        uf = lipmod.braking_foot(lip, v)
         us.append(jnp.stack([uf, jnp.zeros_like(uf)]))
-        v = math.cosh(wt) * v - lip.omega * math.sinh(wt) * uf
+        v = lipmod.next_velocity(lip, v, uf)
     return jnp.stack(us)
 
 

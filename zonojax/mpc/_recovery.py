@@ -17,7 +17,6 @@ from zonojax.mpc._nlp import (
     clearance,
     geometry,
     rollout,
-    steady_foot,
     terminal_cost,
 )
 from zonojax.mpc._problem import (
@@ -50,13 +49,11 @@ _RECOVERY_FIRST_SLACK = 0.05
 def _speed_plan(lip: lipmod.LIPParams, v0, targets):
     """Foot placements ``(len(targets),)``: at each step the one that brings the velocity
     closest to that step's target speed the box allows."""
-    wt = lip.omega * lip.step_time
-    c, k = math.cosh(wt), lip.omega * math.sinh(wt)
     v, out = v0, []
     for v_target in targets:
-        uf = jnp.clip((c * v - v_target) / k, *lip.u_f_bounds)
+        uf = jnp.clip(lipmod.foot_for_speed(lip, v, v_target), *lip.u_f_bounds)
         out.append(uf)
-        v = c * v - k * uf
+        v = lipmod.next_velocity(lip, v, uf)
     return jnp.stack(out)
 
 
@@ -72,7 +69,7 @@ def _held(ctx: Context, config: MPCConfig, u, m: int):
     if m == n:
         return u
     v_n = rollout(lip, ctx.x0, u)[-1, 2]
-    hold = jnp.stack([jnp.clip(steady_foot(lip, v_n), *lip.u_f_bounds), jnp.zeros_like(v_n)])
+    hold = jnp.stack([jnp.clip(lipmod.steady_foot(lip, v_n), *lip.u_f_bounds), jnp.zeros_like(v_n)])
     return jnp.concatenate([u, jnp.broadcast_to(hold, (m - n, 2))], axis=0)
 
 

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from zonojax import lip as lipmod
 from zonojax.models import LATENT_DIM, N_GENERATORS, N_ZONOTOPES, OBS_LEN
 
 
@@ -128,8 +129,8 @@ class ReferenceSolver:
         ze = ca.SX.sym("ze", LATENT_DIM)
         params = ca.vertcat(x0, goal, th_goal, hist, mask, zp, ze)
         # LIP rollout
-        wt = lip.omega * lip.step_time
-        a, b = math.sinh(wt) / lip.omega, 1.0 - math.cosh(wt)
+        co = lipmod.step_coefficients(lip)
+        a, b = co.a, co.b
         px, py, v, th = x0[0], x0[1], x0[2], x0[3]
         pos, vel = [], []
         for q in range(n):
@@ -138,7 +139,7 @@ class ReferenceSolver:
             if q == 0:
                 dp = ca.vertcat(dx * ca.cos(th), dx * ca.sin(th))
             px, py = px + dx * ca.cos(th), py + dx * ca.sin(th)
-            v = math.cosh(wt) * v - lip.omega * math.sinh(wt) * uf
+            v = co.c * v - co.k * uf
             th = th + ud
             pos.append(ca.vertcat(px, py))
             vel.append(v)

@@ -22,7 +22,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
@@ -243,9 +242,7 @@ def lip_mpc_cv(config: CVMPCConfig = CVMPCConfig(), capacity: int = 30) -> Plann
         return u, plan_info(status, iters, viol, cost)
 
     def init(obs):
-        wt = lp.omega * lp.step_time
-        v = obs.robot[2]
-        uf = (math.cosh(wt) - 1.0) * v / (lp.omega * math.sinh(wt))
+        uf = lipmod.steady_foot(lp, obs.robot[2])
         return jnp.broadcast_to(jnp.stack([uf, jnp.zeros_like(uf)]), (n, 2))
 
     def plan(carry, obs, key):

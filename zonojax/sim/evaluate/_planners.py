@@ -8,13 +8,12 @@ interface.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
 
 from zonojax._checks import finite_real, static_int
-from zonojax.lip import LIPParams, clip_inputs
+from zonojax.lip import LIPParams, clip_inputs, foot_for_speed
 
 
 def check_capacity(owner: str, capacity) -> int | None:
@@ -34,9 +33,8 @@ def lip_track(params: LIPParams, x: jax.Array, v_des: jax.Array, heading_des: ja
     ``u_dtheta`` = heading error wrapped to ``(-pi, pi]`` (then clipped to +-15 deg); ``u_f``
     solves ``v+ = cosh(wT) v - w sinh(wT) u_f`` for ``v+ = v_des``.
     """
-    wt = params.omega * params.step_time
     v_des = jnp.clip(v_des, params.v_bounds[0], params.v_bounds[1])
-    u_f = (math.cosh(wt) * x[2] - v_des) / (params.omega * math.sinh(wt))
+    u_f = foot_for_speed(params, x[2], v_des)
     err = _wrap_angle(heading_des - x[3])
     return clip_inputs(params, jnp.stack([u_f, err]))
 

@@ -207,11 +207,11 @@ def test_eval_hint_names_weights_dir(capsys, tmp_path, no_windows):
                                               ("--max-turn-deg", "-1", "max_turn")])
 def test_full_order_plan_values_checked_before_the_model_loads(capsys, monkeypatch, flag,
                                                                value, match):
-    import zonojax.fullorder._sim as sim
+    from zonojax import fullorder
 
     def no_model(*a, **k):
         raise AssertionError("the model was loaded before the plan values were checked")
 
-    monkeypatch.setattr(sim, "make_sim", no_model)
+    monkeypatch.setattr(fullorder, "make_sim", no_model)  # the name the CLI imports
     err = _cli_error(capsys, ["full-order", "--trials", "1", "--steps", "2", flag, value])
     assert flag in err and match in err

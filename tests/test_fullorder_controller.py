@@ -7,9 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from zonojax.fullorder import ControllerConfig, alip_placement
-from zonojax.fullorder._sim import (
+from zonojax.fullorder import (
+    ControllerConfig,
     TrialConfig,
+    alip_placement,
     default_plans,
     make_sim,
     run_standing,
@@ -106,7 +107,7 @@ def test_com_state_matches_mujoco_subtree():
     import mujoco
 
     from zonojax.fullorder import load_model
-    from zonojax.fullorder._sim import com_state
+    from zonojax.fullorder._robot import com_state  # internals: the true CoM of the logs
 
     m = load_model()
     d = mujoco.MjData(m)

@@ -26,16 +26,8 @@ from zonojax.fullorder._model import (
 )
 from zonojax.fullorder._plans import esn_mpc_plans, pedestrians_on_trial, to_start_frame
 from zonojax.fullorder._render import ensure_gl, render_clip, render_frames, write_gif
-from zonojax.fullorder._sim import (
-    Sim,
-    TrialConfig,
-    TrialResult,
-    default_plans,
-    make_sim,
-    run_standing,
-    run_trials,
-    tracking_metrics,
-)
+from zonojax.fullorder._robot import Sim, TrialConfig, make_sim, run_standing
+from zonojax.fullorder._sim import TrialResult, default_plans, run_trials, tracking_metrics
 
 __all__ = [
     "ENV_VAR",

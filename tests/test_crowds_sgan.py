@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from zonojax.sim import crowds
-from zonojax.sim.crowds import _sgan as sg
+from zonojax.sim.crowds import _sgan  # internals: the encoder of the pooling reference
+from zonojax.sim.crowds import sgan as sg
 
 DATA = "/work/shared/data/eth_ucy"
 CFG = sg.SGANConfig()
@@ -67,8 +68,8 @@ def test_pooling_matches_brute_force(random_params):
     mask = np.array([True, True, False, True])
     ctx = np.asarray(crowds.Generator(CFG).apply(gv, obs, jnp.asarray(mask),
                                                  method=crowds.Generator.context))
-    h = np.asarray(sg._Encoder(CFG.embed_dim, CFG.enc_h).apply(
-        {"params": gv["params"]["encoder"]}, sg._rel(obs)))
+    h = np.asarray(_sgan._Encoder(CFG.embed_dim, CFG.enc_h).apply(
+        {"params": gv["params"]["encoder"]}, _sgan._rel(obs)))
     relu = lambda x: np.maximum(x, 0)
     dense = lambda x, q: x @ q["kernel"] + q["bias"]
     last = np.asarray(obs[-1])

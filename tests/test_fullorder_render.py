@@ -11,15 +11,16 @@ import pytest
 from zonojax.fullorder import (
     TrialConfig,
     TrialResult,
-    _render,
+    _render,  # internals: the GL context cache, monkeypatched
     default_plans,
     ensure_gl,
     make_sim,
     render_clip,
     render_frames,
     run_trials,
+    write_gif,
 )
-from zonojax.fullorder._sim import _horizon_ticks
+from zonojax.fullorder._sim import _horizon_ticks  # internals: the ticks a plan runs
 
 EVERY = 30  # a multiple of TrialConfig.log_every, so every frame has a trace sample
 
@@ -201,7 +202,7 @@ _FRAMES = np.zeros((2, 8, 8, 3), np.uint8)
 def test_write_gif_rejects_bad_arguments(tmp_path, frames, fps, err, match):
     out = tmp_path / "x.gif"
     with pytest.raises(err, match=match):
-        _render.write_gif(frames, out, fps=fps)
+        write_gif(frames, out, fps=fps)
     assert not out.exists()
 
 
@@ -210,7 +211,7 @@ def test_write_gif_accepts_integer_frames(tmp_path):
 
     f = np.zeros((3, 8, 10, 3), np.int64)
     f[1] = 255
-    out = _render.write_gif(f.tolist(), tmp_path / "x.gif", fps=25)
+    out = write_gif(f.tolist(), tmp_path / "x.gif", fps=25)
     with Image.open(out) as im:
         assert im.n_frames == 3 and im.size == (10, 8)
         assert im.info["duration"] == 40

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from zonojax import lip, models, mpc
-from zonojax.mpc import _nlp as NLP
+from zonojax.mpc import _nlp as NLP  # internals: V_SLACK, the first foot's slack
 
 casadi = pytest.importorskip("casadi")  # installed by the dev/[reference] extras (CI has it)
 from mpc_checks import cheapest_feasible_nearby
 
-from zonojax.mpc._reference import ReferenceSolver
+ReferenceSolver = mpc.ReferenceSolver
 
 P = 10  # pedestrian slots: as the 10-pedestrian scenarios below (one program for all)
 CFG = mpc.MPCConfig()

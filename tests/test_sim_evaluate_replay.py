@@ -6,7 +6,6 @@ import pytest
 from zonojax.data import read_scene, resolve_data_dir
 from zonojax.sim import env as E
 from zonojax.sim import evaluate as V
-from zonojax.sim.evaluate import _replay as R
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +30,7 @@ def _raw_tracks(path):
 
 def test_replay_start_and_goal_come_from_the_file(scene):
     env = E.EnvConfig()
-    tr = R.replay_trials(scene, env, limit=12)
+    tr = V.replay_trials(scene, env, limit=12)
     raw = _raw_tracks(scene.path)
     assert len(tr.ped_ids) == 12
     for i, pid in enumerate(tr.ped_ids):
@@ -66,7 +65,7 @@ def test_replay_errors_against_loops():
     robot = rng.normal(size=(3, 11, 2))
     real = rng.normal(size=(3, 11, 2))
     h = np.array([10, 4, 7])
-    ade, fde = R.replay_errors(robot, real, h)
+    ade, fde = V.replay_errors(robot, real, h)
     for i in range(3):
         e = [np.hypot(*(robot[i, t] - real[i, t])) for t in range(h[i] + 1)]
         assert np.isclose(ade[i], sum(e) / len(e)) and np.isclose(fde[i], e[-1])
@@ -74,12 +73,12 @@ def test_replay_errors_against_loops():
 
 def test_replay_closed_loop_runs(scene):
     env = E.EnvConfig()
-    tr = R.replay_trials(scene, env, limit=6)
-    res, per = R.run_replay(tr, V.social_force_robot(capacity=20), env, progress=False)
+    tr = V.replay_trials(scene, env, limit=6)
+    res, per = V.run_replay(tr, V.social_force_robot(capacity=20), env, progress=False)
     assert per["ade"].shape == (6,) and np.all(np.isfinite(per["ade"]))
     # the robot starts where the person started: zero error at t = 0
     assert np.allclose(res.trajectory.robot[:, 0, :2], tr.real_paths[:, 0], atol=1e-5)
-    s = R.summarize_replay(per)
+    s = V.summarize_replay(per)
     assert s["trials"] == 6 and 0.0 <= s["success_rate"] <= 1.0
 
 
@@ -89,7 +88,7 @@ def test_replay_errors_when_the_batch_stopped_early():
     robot = rng.normal(size=(2, 6, 2))
     real = rng.normal(size=(2, 10, 2))
     h = np.array([9, 3])
-    ade, fde = R.replay_errors(robot, real, h)
+    ade, fde = V.replay_errors(robot, real, h)
     for i in range(2):
         pos = [robot[i, min(t, 5)] for t in range(h[i] + 1)]
         e = [np.hypot(*(p - real[i, t])) for t, p in enumerate(pos)]

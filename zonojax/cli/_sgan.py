@@ -82,7 +82,7 @@ def run_train(args) -> int:
 
     import jax
 
-    from zonojax.sim.crowds import _sgan as sg
+    from zonojax.sim.crowds import sgan as sg
 
     over = {k: v for k, v in (("iterations", args.iterations), ("batch_size", args.batch_size),
                               ("best_k", args.best_k)) if v is not None}
@@ -126,7 +126,7 @@ def run_train(args) -> int:
 
 
 def run_eval(args) -> int:
-    from zonojax.sim.crowds import _sgan as sg
+    from zonojax.sim.crowds import sgan as sg
 
     cfg = sg.load_card(args.holdout, args.weights_dir)["config"]  # cheap: a JSON card
     test, _ = _sequences(sg, args, "test", cfg.get("obs_len", 8) + cfg.get("pred_len", 12))

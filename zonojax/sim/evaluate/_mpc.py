@@ -17,6 +17,38 @@
   ``radius`` (0.65 m = d + the robot body's 0.15 m half width) from that prediction; no
   social (ESN) zonotope. Solved by our own small penalty method (below) - the zonotope
   solver has no disc constraints.
+
+Why ``lip_mpc_cv`` has its own solver, not ``zonojax.mpc``'s machinery (issue 31):
+
+* What it solves: ``min_u W1 (||p_N - goal||^2 + (v_N - v_terminal)^2) + W2 (theta_N -
+  theta_goal)^2`` over the input box, with the ``2 N`` velocity rows and ``K N`` disc rows
+  ``radius - ||p_{q+1} - (c_k + (q + 1) v_k)|| <= 0`` (``c_k``, ``v_k``: pedestrian ``k``'s
+  last position and per-step displacement), the states from :func:`zonojax.lip.rollout`.
+  No network is evaluated and nothing depends on the first foot placement but the
+  positions: the constraints are smooth functions of the inputs through the LIP alone.
+* How: a quadratic penalty ``rho sum max(0, g)^2`` for each ``rho`` of
+  ``CVMPCConfig.penalties`` in turn, ``newton_steps`` projected Newton steps per penalty
+  (the full Hessian of the merit by ``jax.hessian``, Levenberg damping, the best of eight
+  clipped candidates and the current plan), a fixed ``len(penalties) * newton_steps``
+  iterations inside ``lax.fori_loop``; status ``SOLVED`` (0) when the final violation is
+  within ``tol_feas``, else ``INFEASIBLE`` (2); no multipliers, no stopping test.
+* Why not :class:`zonojax.mpc._solver.ALSolver` (the augmented Lagrangian that
+  ``zonojax.mpc._iterate`` runs): it is not a generic solver for any constraint rows but
+  the ESN-MPC NLP's own. Its state and evaluations are built on ``_nlp.Context`` and
+  ``Geometry`` (PPN/ESN zonotopes evaluated at ``u_f0``, their ``u_f0`` tangent), its rows
+  are the velocity, containment and zonotope pedestrian rows in the fixed shapes of
+  :class:`zonojax.mpc.Multipliers`, and its start, steps and exits assume them (the
+  ``u_f0`` grid scan, ``zonojax.lip.foot_interval``'s first-foot box, the recovery plans
+  and the braking fallback). The disc rows of a constant-velocity prediction have no place
+  in that problem class. The loop of ``_iterate`` is generic (``init / step / terminate``),
+  but recasting the penalty method as an ``ALSolver``-like stepper, or solving the disc
+  problem with the augmented Lagrangian, changes the iterates and so the baseline's
+  closed-loop results, which issue 31 keeps as they are.
+* What it shares: the LIP model, its bounds and its closed form from :mod:`zonojax.lip`
+  (:func:`zonojax.lip.rollout` for the states, :func:`zonojax.lip.steady_foot` for the
+  first plan, the foot placement ESN-MPC's cold start also keeps the speed with), the
+  cost weights and horizon of :class:`zonojax.mpc.MPCConfig`'s defaults, the status codes
+  of ``zonojax.mpc`` and the closed loop's ``Planner`` / ``plan_info`` interface.
 """
 
 from __future__ import annotations

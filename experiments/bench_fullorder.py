@@ -17,10 +17,9 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import numpy as np
-from _timing import first_and_median
+from _timing import first_and_median, timed
 
 
 def median_time(fn, repeats):
@@ -137,9 +136,7 @@ def main(argv=None):
         def run(d):
             return jax.lax.fori_loop(0, K, lambda i, dd: jax.vmap(lambda x: mjx.step(mx, x))(dd), d)  # noqa: B023
 
-        t0 = time.perf_counter()
-        comp = run.lower(data).compile()
-        t_comp = time.perf_counter() - t0
+        comp, t_comp = timed(lambda: run.lower(data).compile())  # noqa: B023
         t = median_time(lambda: jax.block_until_ready(comp(data)), args.repeats)  # noqa: B023
         r = {
             "name": "MJX open loop",
@@ -167,9 +164,7 @@ def main(argv=None):
 
                 return jax.lax.fori_loop(0, K, body, (d, c))  # noqa: B023
 
-            t0 = time.perf_counter()
-            comp = run_cl.lower(data, cs).compile()
-            t_comp = time.perf_counter() - t0
+            comp, t_comp = timed(lambda: run_cl.lower(data, cs).compile())  # noqa: B023
             t = median_time(lambda: jax.block_until_ready(comp(data, cs)), args.repeats)  # noqa: B023
             r = {
                 "name": "MJX closed loop (JAX controller + physics)",

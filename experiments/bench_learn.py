@@ -21,25 +21,20 @@ import argparse
 import json
 import os
 import platform
-import time
 
 import jax
 import numpy as np
+from _timing import first_and_median
 
 from zonojax import learn, mpc
 from zonojax.models import load_pretrained
 
 
 def _time(fn, batches):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(batches[0]))
-    first = time.perf_counter() - t0
-    runs = []
-    for b in batches[1:]:
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(b))
-        runs.append(time.perf_counter() - t0)
-    return first, float(np.median(runs)), runs
+    """First call on ``batches[0]``, then the median over one call on each further batch."""
+    _, first, med, runs = first_and_median(fn, (batches[0],), len(batches) - 1,
+                                           next_args=lambda i, _out: (batches[i + 1],))
+    return first, float(med), runs
 
 
 def density(nets, cfg, lc, args):

@@ -31,6 +31,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import first_and_median, timed
 
 from zonojax import mpc
 
@@ -72,18 +73,14 @@ def latency(args, pp, ep, cfg, out):
     from zonojax.mpc import ReferenceSolver
 
     rng = np.random.default_rng(args.seed)
-    t0 = time.perf_counter()
-    jax.block_until_ready(mpc.solve(scenario(rng, pp, ep, 5), cfg))
-    out["compile_s"] = time.perf_counter() - t0
+    # the first calls (the scenario drawn inside the timed call, as always)
+    out["compile_s"] = timed(lambda: mpc.solve(scenario(rng, pp, ep, 5), cfg))[1]
     ws_probe = mpc.shift_warm_start(mpc.solve(scenario(rng, pp, ep, 5), cfg))
-    t0 = time.perf_counter()
-    jax.block_until_ready(mpc.solve(scenario(rng, pp, ep, 5), cfg, ws_probe))
-    out["compile_warm_s"] = time.perf_counter() - t0
+    out["compile_warm_s"] = timed(lambda: mpc.solve(scenario(rng, pp, ep, 5), cfg,
+                                                    ws_probe))[1]
     rows = []
     for n in args.peds:
-        t0 = time.perf_counter()
-        ref = ReferenceSolver(pp, ep, n, cfg, max_iter=args.ipopt_iter)
-        build = time.perf_counter() - t0
+        ref, build = timed(ReferenceSolver, pp, ep, n, cfg, max_iter=args.ipopt_iter)
         t_cold, t_warm, t_ip, gaps, v_ours, v_ip = [], [], [], [], [], []
         n_ours_ok = n_ip_ok = n_both = 0
         probs, rprobs = [], []
@@ -91,15 +88,12 @@ def latency(args, pp, ep, cfg, out):
             prob = scenario(rng, pp, ep, n)
             probs.append(prob)
             # ours, cold
-            t0 = time.perf_counter()
-            sol = jax.block_until_ready(mpc.solve(prob, cfg))
-            t_cold.append(time.perf_counter() - t0)
+            sol, t = timed(mpc.solve, prob, cfg)
+            t_cold.append(t)
             # ours, warm-started from the shifted previous plan of a slightly older
             # observation (what the closed loop does every step)
             ws = mpc.shift_warm_start(sol)
-            t0 = time.perf_counter()
-            jax.block_until_ready(mpc.solve(prob, cfg, ws))
-            t_warm.append(time.perf_counter() - t0)
+            t_warm.append(timed(mpc.solve, prob, cfg, ws)[1])
             # IPOPT on the identical NLP (its time: the IPOPT call only)
             hist = np.asarray(prob.ped_history[:n]) if n else np.zeros((0, 8, 2))
             rprob = mpc.make_problem(prob.x0, prob.goal, hist, pp, ep, max_pedestrians=n)
@@ -121,9 +115,7 @@ def latency(args, pp, ep, cfg, out):
         t_blk, t_ip_blk = [], []
         for _ in range(args.repeats):
             for prob in probs:
-                t0 = time.perf_counter()
-                jax.block_until_ready(mpc.solve(prob, cfg))
-                t_blk.append(time.perf_counter() - t0)
+                t_blk.append(timed(mpc.solve, prob, cfg)[1])
         for rprob in rprobs:
             t_ip_blk.append(ref.solve(rprob)["solve_time_s"])
         # paused: each solve after the process idled for --pause s, as in a control loop
@@ -131,9 +123,7 @@ def latency(args, pp, ep, cfg, out):
         t_pause = []
         for prob in probs:
             time.sleep(args.pause)
-            t0 = time.perf_counter()
-            jax.block_until_ready(mpc.solve(prob, cfg))
-            t_pause.append(time.perf_counter() - t0)
+            t_pause.append(timed(mpc.solve, prob, cfg)[1])
         row = {"peds": n, "ours_cold": stats(t_cold), "ours_warm": stats(t_warm),
                "ipopt": stats(t_ip), "ipopt_build_s": build,
                "ours_cold_back_to_back": stats(t_blk),
@@ -214,25 +204,15 @@ def throughput(args, pp, ep, cfg, out, sizes):
     base = [scenario(rng, pp, ep, int(rng.integers(0, 31))) for _ in range(256)]
     rows = []
     for b in sizes:
-        t0 = time.perf_counter()
-        probs = jax.block_until_ready(mpc.stack_problems([base[i % len(base)]
-                                                          for i in range(b)]))
-        stack_s = time.perf_counter() - t0
+        probs, stack_s = timed(lambda b=b: mpc.stack_problems([base[i % len(base)]
+                                                               for i in range(b)]))
         print(f"batch {b:6d}: stack_problems {stack_s:.3f} s", flush=True)
         ref = None
         for lanes in [None] + sorted({x for x in args.lanes if x < b}):
             def run(probs=probs, lanes=lanes):
                 return jax.block_until_ready(mpc.solve_batch(probs, cfg, lanes=lanes))
 
-            t0 = time.perf_counter()
-            sols = run()
-            comp = time.perf_counter() - t0
-            ts = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                sols = run()
-                ts.append(time.perf_counter() - t0)
-            t = float(np.median(ts))
+            sols, comp, t, _ = first_and_median(run, (), args.repeats)
             st = np.asarray(sols.status)
             it = np.asarray(sols.stats.iterations)
             row = {"batch": b, "lanes": lanes, "stack_s": stack_s, "first_call_s": comp,

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import jax
+from _timing import timed
 
 
 def main() -> None:
@@ -52,10 +52,10 @@ def main() -> None:
         planner gets the same trials) and the best run time after the first."""
         runs = []
         for r in range(a.repeats + 1):
-            t0 = time.perf_counter()
-            res = V.run_trials(env, crowd, pl, jax.random.PRNGKey(r), a.trials, chunk=a.chunk)
+            res, total = timed(V.run_trials, env, crowd, pl, jax.random.PRNGKey(r), a.trials,
+                               chunk=a.chunk)
             runs.append({"compile_s": res.compile_s, "run_s": res.run_s,
-                         "total_s": time.perf_counter() - t0, "summary": res.summary()})
+                         "total_s": total, "summary": res.summary()})
             print(json.dumps({k: v for k, v in runs[-1].items() if k != "summary"}),
                   flush=True)
         return runs, min(x["run_s"] for x in runs[1:] or runs)

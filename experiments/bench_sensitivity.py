@@ -21,34 +21,15 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import interleaved_medians, timed
 
 from zonojax import mpc
 from zonojax import sensitivity as sens
 from zonojax.models import load_pretrained
-
-
-def _first_call(f, *args):
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(f(*args))
-    return out, time.perf_counter() - t0
-
-
-def _interleaved_medians(fns, args, reps):
-    """Warm median of each of ``fns`` on ``args``, the calls alternating so that the VM's
-    drift (ms-scale calls vary ~2x over minutes here) hits every fn alike."""
-    times = [[] for _ in fns]
-    for _ in range(reps):
-        for i, f in enumerate(fns):
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(*args))
-            times[i].append(time.perf_counter() - t0)
-    return [statistics.median(t) for t in times]
 
 
 def _well_determined(values):
@@ -113,8 +94,10 @@ def main(argv=None):
     for name, (unrolled, implicit, fn_args) in _cases(problem, cfg).items():
         row = {}
         fns = [f for f in (unrolled, implicit) if f is not None]
-        outs, firsts = zip(*[_first_call(f, *fn_args) for f in fns])
-        medians = _interleaved_medians(fns, fn_args, args.reps)
+        outs, firsts = zip(*[timed(f, *fn_args) for f in fns])
+        # interleaved, so that the VM's drift (ms-scale calls vary ~2x over minutes here) hits
+        # every fn alike
+        medians = interleaved_medians(fns, [fn_args] * len(fns), args.reps)
         timings = [{"first_call_s": t, "median_s": m} for t, m in zip(firsts, medians)]
         if unrolled is not None:
             (u_out, i_out), (row["unrolled"], row["implicit"]) = outs, timings

@@ -23,8 +23,7 @@ INTERNALS = {
                            "the CLI's own helpers (output paths, plan files), monkeypatched"),
     "test_cli_weights.py": ({"zonojax.cli._navigate", "zonojax.cli._plan",
                              "zonojax.models._pretrained"},
-                            "navigate's run labels, diagnostics and planner note; plan's "
-                            "networks; the fine-tuned root, monkeypatched"),
+                            "navigate's labels, diagnostics, note; plan's nets; root patched"),
     "test_crowds_sgan.py": ({"zonojax.sim.crowds._sgan", "zonojax.cli._sgan"},
                             "SGAN's encoder for the pooling reference; the CLI's subset size"),
     "test_crowds_simple.py": ({"zonojax.sim.crowds._simple"}, "the pairwise social forces"),

@@ -53,6 +53,7 @@ def test_finetuned_set_uses_the_pretrained_ppn_and_a_changed_esn():
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("learn_shipped")  # notebook 07 compiles the same program
 def test_shipped_univ_weights_reproduce_their_card_validation_loss():
     """The card's validation (``val_subset`` of univ's validation split, the planner and
     loss of the card) evaluated from the shipped files: the fine-tuned ESN gives the card's

@@ -9,9 +9,10 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 # worker, one after the other (`pytest -n 2 --dist loadgroup`, as .ci/run), so that the
 # second reuses the first's programs from the suite's compilation cache instead of both
 # compiling them at once: 03 and 05 solve the 4-slot example problem as test_sensitivity.py
-# does, 06 plans as test_fullorder_plans.py does.
+# does, 06 plans as test_fullorder_plans.py does, 07 evaluates the planner loss of batches of
+# 16 as test_learn_shipped.py does.
 GROUPS = {"03_esn_mpc": "sensitivity", "05_sensitivity": "sensitivity",
-          "06_full_order": "fullorder_plans"}
+          "06_full_order": "fullorder_plans", "07_learning": "learn_shipped"}
 
 
 def _param(path):

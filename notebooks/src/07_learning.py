@@ -17,7 +17,7 @@ import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
-from zonojax import learn, mpc
+from zonojax import learn
 from zonojax.models import load_card, load_networks
 
 SMALL = bool(os.environ.get("ZONOJAX_SMALL"))
@@ -58,27 +58,28 @@ print("training loss per step:", np.round(res.losses, 4))
 print("validation before / after:", [round(v["loss"], 4) for v in res.validation])
 
 # %% [markdown]
-# ## The shipped fine-tuned ESN: learning curve and one plan
+# ## The shipped fine-tuned ESN: learning curve and per-sample ADE
 # Its card records the training run (command, seed, data hashes, loss per step, validation
-# every 50 steps). Below, the plans of the pretrained and the fine-tuned ESN for one
-# validation sample, beside the person's real next positions.
+# every 50 steps). Below, the learning curve and, for the 16 validation samples above, each
+# plan's ADE to the person's next 4 positions with the pretrained and the fine-tuned ESN
+# (the same compiled program: the networks are arguments).
 
 # %%
 card = load_card("esn", "univ", weights="finetuned")
 print(card["command"])
+(_, aux_ft), _ = learn.planner_loss_and_grad(ft, batch, cfg, learn.LossConfig(), ("esn",))
 fig, ax = plt.subplots(1, 2, figsize=(11, 4))
 k = 20
 ax[0].plot(np.convolve(card["loss_curve"], np.ones(k) / k, mode="valid"))
 ax[0].set(xlabel="step", ylabel="training loss (m), running mean of 20", title="univ card")
-one = jax.tree_util.tree_map(lambda a: a[3], batch)
-for nets, name in ((pre, "pretrained"), (ft, "fine-tuned")):
-    sol = mpc.solve(learn.sample_problems(nets, one), cfg)
-    xy = np.asarray(sol.x[:, :2])
-    ax[1].plot(xy[:, 0], xy[:, 1], "o-", label=f"{name} ({mpc.STATUS_NAMES[int(sol.status)]})")
-tgt = np.concatenate([np.zeros((1, 2)), np.asarray(one.target)])
-ax[1].plot(tgt[:, 0], tgt[:, 1], "k*--", label="the person")
-nb = np.asarray(one.ped_history[:, -1])[np.asarray(one.ped_mask)]
-ax[1].plot(nb[:, 0], nb[:, 1], "gs", label="neighbours now")
-ax[1].set(aspect="equal", title="plans of one validation sample (m)")
+a0, a1 = np.asarray(aux.ade), np.asarray(aux_ft.ade)
+both = np.asarray(aux.valid) & np.asarray(aux_ft.valid)
+ax[1].scatter(a0[both], a1[both], label="both plans at a KKT point")
+ax[1].scatter(a0[~both], a1[~both], marker="x", label="either masked")
+lim = [0, max(a0.max(), a1.max()) * 1.05]
+ax[1].plot(lim, lim, "k--", lw=0.8)
+ax[1].set(xlabel="ADE, pretrained ESN (m)", ylabel="ADE, fine-tuned ESN (m)",
+          title="16 validation samples", xlim=lim, ylim=lim)
 ax[1].legend(fontsize=8)
 fig.tight_layout()
+print(f"mean ADE pretrained {a0.mean():.3f} m, fine-tuned {a1.mean():.3f} m")

@@ -190,13 +190,13 @@ def replay_errors(robot_xy: np.ndarray, real_paths: np.ndarray, horizons: np.nda
 
 
 def steady_top_speed(lip=None) -> float:
-    """The fastest sustained LIP walking speed (m/s): ``v_max`` held at every step, i.e. a
-    displacement of ``2 v_max tanh(w T / 2) / w`` per step of ``T`` s."""
-    from zonojax.lip import LIPParams
+    """The fastest sustained LIP walking speed (m/s): ``v_max`` held at every step
+    (``lip.steady_foot``), its step's displacement over the step time."""
+    from zonojax.lip import LIPParams, steady_foot, step_displacement
 
     lip = LIPParams() if lip is None else lip
-    wt = lip.omega * lip.step_time
-    return 2.0 * lip.v_bounds[1] * math.tanh(0.5 * wt) / lip.omega / lip.step_time
+    v = lip.v_bounds[1]
+    return float(step_displacement(lip, v, steady_foot(lip, v))) / lip.step_time
 
 
 def follower_errors(real_paths: np.ndarray, horizons: np.ndarray, lip=None):

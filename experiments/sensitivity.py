@@ -94,10 +94,10 @@ def main(argv=None) -> int:
     print(f"[3/5] module sensitivities; FD check on {check}: rel. err "
           f"{report['layers_check']['rel_err']:.2e}")
 
-    # (d) cost weights: forward mode through MPCProblem.cost_scale vs re-solving with the
-    # weights moved by +-0.01, in float64 with tight tolerances (float32 re-solves are too
-    # noisy for derivatives this small), on the crowded scenario and on the same one with
-    # the pedestrians gone and a far goal
+    # (d) cost weights: forward mode w.r.t. MPCProblem.w_pos / w_heading (traced problem
+    # data) vs re-solving with the weights moved by +-0.01, in float64 with tight tolerances
+    # (float32 re-solves are too noisy for derivatives this small), on the crowded scenario
+    # and on the same one with the pedestrians gone and a far goal
     hw = 0.01
     report["weights"] = {}
     cfg64 = dataclasses.replace(cfg, tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
@@ -108,9 +108,9 @@ def main(argv=None) -> int:
             w = sens.weight_sensitivity(prob, cfg64)
             entry = {}
             for name, field in (("W1", "w_pos"), ("W2", "w_heading")):
-                val = getattr(cfg64, field)
-                up = mpc.solve(prob, dataclasses.replace(cfg64, **{field: val + hw})).u
-                um = mpc.solve(prob, dataclasses.replace(cfg64, **{field: val - hw})).u
+                val = getattr(prob, field)
+                up = mpc.solve(prob.replace(**{field: val + hw}), cfg64).u
+                um = mpc.solve(prob.replace(**{field: val - hw}), cfg64).u
                 fd = (np.asarray(up, float) - np.asarray(um, float)) / (2 * hw)
                 entry[name] = {"forward": np.asarray(w[name]["u"]).tolist(), "fd": fd.tolist(),
                                "abs_err": float(np.max(np.abs(w[name]["u"] - fd))),

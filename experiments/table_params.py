@@ -62,6 +62,7 @@ def parameter_rows():
     from zonojax.sim import env as E
 
     L, M, V = lip.LIPParams(), mpc.MPCConfig(), E.EnvConfig()
+    C = mpc.COST_WEIGHTS  # make_problem's defaults (traced problem data, not MPCConfig)
     deg = math.degrees
     return [
         ("LIP", "step time T", L.step_time, 0.4, "s"),
@@ -71,9 +72,9 @@ def parameter_rows():
         ("LIP", "u_Δθ bounds", tuple(round(deg(b), 6) for b in L.u_dtheta_bounds), (-15.0, 15.0), "°"),
         ("LIP", "v bounds", L.v_bounds, (-0.1, 1.0), "m/s"),
         ("MPC", "horizon N", M.horizon, 4, "steps"),
-        ("MPC", "W1 (position, velocity)", M.w_pos, 3.0, ""),
-        ("MPC", "W2 (heading)", M.w_heading, 1.0, ""),
-        ("MPC", "terminal velocity", M.v_terminal, 0.0, "m/s"),
+        ("MPC", "W1 (position, velocity)", C["w_pos"], 3.0, ""),
+        ("MPC", "W2 (heading)", C["w_heading"], 1.0, ""),
+        ("MPC", "terminal velocity", C["v_terminal"], 0.0, "m/s"),
         ("MPC", "robot body generators", M.body_half_width, 0.15, "m"),
         ("MPC", "sensing radius", M.sensing_radius, 4.0, "m"),
         ("MPC", "pedestrian constraint", "hard (AL)" if M.ped_penalty is None else M.ped_penalty,

@@ -47,10 +47,7 @@ from zonojax import mpc
     ({"horizon": 0}, ValueError),
     ({"horizon": 2.0}, TypeError),
     ({"zonotope_index": -1}, ValueError),
-    ({"w_pos": -1.0}, ValueError),
-    ({"w_heading": math.nan}, ValueError),
     ({"body_half_width": -0.1}, ValueError),
-    ({"v_terminal": math.inf}, ValueError),
     ({"polish": 1}, TypeError),
     ({"verbose": "yes"}, TypeError),
     ({"lip": None}, TypeError),
@@ -67,7 +64,7 @@ def test_config_accepts_documented_values():
                {"sensing_radius": None}, {"sensing_radius": 4}, {"safety_margin": 0.05},
                {"safety_margin": -0.01}, {"grid_points": 0}, {"grid_points": 1},
                {"grid_points": 2}, {"infeasible_patience": 0}, {"cold_starts": 2},
-               {"rho_max": 100.0}, {"max_iter": np.int64(5)}, {"w_pos": np.float32(2.0)},
+               {"rho_max": 100.0}, {"max_iter": np.int64(5)}, {"body_half_width": np.float32(0.2)},
                {"polish": True, "verbose": False}, {"horizon": 7},
                {"tol_opt": 1e-9, "tol_feas": 1e-9, "max_iter": 80, "inner_iter": 20}):
         cfg = mpc.MPCConfig(**kw)

@@ -49,6 +49,27 @@ def test_reference_refuses_definition_1_rows():
         ReferenceSolver(pp, ep, 2, mpc.MPCConfig(safety_distance=0.5))
 
 
+def test_reference_takes_the_cost_weights_from_each_problem():
+    """One built solver serves any weights: they are NLP parameters, read from the problem;
+    IPOPT's cost of its plan is our ``plan_cost`` of that plan under the same weights."""
+    pp, ep = mpc.demo_params()
+    prob = mpc.random_problem(np.random.default_rng(5), pp, ep, 2, 2)
+    ref = ReferenceSolver(pp, ep, 2, CFG)
+    base = ref.parameters(prob)
+    moved = prob.replace(w_pos=jnp.float32(6.0), w_heading=jnp.float32(0.5),
+                         v_terminal=jnp.float32(0.4))
+    np.testing.assert_array_equal(base[-3:], [3.0, 1.0, 0.0])
+    np.testing.assert_allclose(ref.parameters(moved)[-3:], [6.0, 0.5, 0.4], rtol=1e-7)
+    np.testing.assert_array_equal(ref.parameters(moved)[:-3], base[:-3])
+    costs = []
+    for p in (prob, moved):
+        r = ref.solve(p)
+        ours = float(mpc.plan_cost(p, CFG, jnp.asarray(r["u"], jnp.float32)))
+        np.testing.assert_allclose(r["cost"], ours, rtol=1e-4, atol=1e-4)
+        costs.append(r["cost"])
+    assert costs[0] != pytest.approx(costs[1], rel=1e-3)
+
+
 def _zero_multipliers(prob):
     n = CFG.horizon
     z = jnp.zeros

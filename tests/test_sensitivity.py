@@ -3,8 +3,6 @@ pedestrians, network modules, cost weights) agree with finite differences (re-so
 perturbed inputs); training-only encoders have exactly zero influence on a plan. (The implicit
 derivatives at the KKT point are tested in test_mpc_implicit.py.)"""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,9 +89,10 @@ def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
 
 
 @pytest.mark.slow
-def test_weight_sensitivity_matches_resolving(problem):
-    """d plan / d W1, W2 (forward mode through ``cost_scale``) against re-solving with the
-    weights moved by +-0.01, in float64 with tight solver tolerances (float32 re-solves
+def test_weight_sensitivity_matches_resolving(problem, trace_count):
+    """d plan / d W1, W2 (forward mode w.r.t. the traced ``MPCProblem.w_pos`` /
+    ``w_heading``) against re-solving with the weights moved by +-0.01 (one compiled solver
+    for every weight), in float64 with tight solver tolerances (float32 re-solves
     carry O(tol / h) noise that swamps these derivatives). In the study's scenario the plan
     is nearly insensitive to the weights (the heading term is met exactly, the rest is
     pinned by active constraints): both methods must agree on that to 3e-3 per unit weight.
@@ -103,18 +102,16 @@ def test_weight_sensitivity_matches_resolving(problem):
     cfg = mpc.MPCConfig(tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
     with jax.enable_x64(True):
         q = sens.as_float64(problem)
+        assert (float(q.w_pos), float(q.w_heading)) == (3.0, 1.0)  # the paper's W1, W2
         w = sens.weight_sensitivity(q, cfg)
-
-        def resolve(scale):  # W_i moved through the traced factor: one compilation
-            return mpc.solve(q.replace(cost_scale=jnp.asarray(scale, jnp.float64)), cfg)
-
-        # ... which is the same problem as moving the weight in the (static) config
-        moved = mpc.solve(q, dataclasses.replace(cfg, w_pos=cfg.w_pos + 0.01))
-        np.testing.assert_allclose(resolve([1.0 + 0.01 / cfg.w_pos, 1.0]).u, moved.u,
-                                   atol=1e-7)
-        for j, (name, weight) in enumerate((("W1", cfg.w_pos), ("W2", cfg.w_heading))):
-            step = np.eye(2)[j] * 0.01 / weight
-            up, dn = resolve(1.0 + step), resolve(1.0 - step)
+        assert set(w) == {"W1", "W2"}
+        fields = (("W1", "w_pos"), ("W2", "w_heading"))
+        moved = {name: [q.replace(**{field: getattr(q, field) + s}) for s in (0.01, -0.01)]
+                 for name, field in fields}
+        mpc.solve(q, cfg)
+        before = trace_count()
+        for name, _ in fields:
+            up, dn = (mpc.solve(p, cfg) for p in moved[name])
             # both re-solves at a KKT point: solved, or stalled that close to one (the trust
             # region can collapse short of tol_opt = 1e-9 on some CPUs); 1e-6 moves u by far
             # less than the 6e-5 the difference quotient below resolves
@@ -126,6 +123,7 @@ def test_weight_sensitivity_matches_resolving(problem):
             assert w[name]["u"].shape == (cfg.horizon, 2)
             assert np.all(np.isfinite(w[name]["u"])) and np.all(np.isfinite(w[name]["outputs"][:2]))
             np.testing.assert_allclose(w[name]["u"], fd, atol=3e-3)
+        assert trace_count() == before  # the re-solves reused the compiled solver
 
 
 @pytest.mark.slow

@@ -336,6 +336,32 @@ def test_esn_mpc_closed_loop_without_pedestrians_reaches_goal():
 
 
 # ---------------------------------------------------------------- argument checks (cheap)
+def test_esn_mpc_cost_weights_are_checked_and_reach_its_problems():
+    """``esn_mpc``'s cost weights: checked up front, and every problem it builds (one
+    trial's, or a step's batch) carries them, one per problem (traced problem data)."""
+    import types
+
+    from zonojax import mpc
+    from zonojax.sim.evaluate import _mpc as VM
+
+    ppn, esn = mpc.demo_params()
+    for bad, exc in (({"w_pos": -1.0}, ValueError), ({"w_heading": math.nan}, ValueError),
+                     ({"v_terminal": "0"}, TypeError)):
+        with pytest.raises(exc, match=f"esn_mpc: {next(iter(bad))} must be a finite number"):
+            V.esn_mpc(ppn, esn, **bad)
+    V.esn_mpc(ppn, esn, w_pos=6.0, w_heading=0.0, v_terminal=-0.1)
+    obs = types.SimpleNamespace(robot=jnp.zeros((5, 4)), goal=jnp.ones((5, 2)),
+                                ped_histories=jnp.zeros((5, 3, 8, 2)),
+                                ped_mask=jnp.ones((5, 3), bool))
+    default = VM.observation_problem(obs, ppn, esn)
+    moved = VM.observation_problem(obs, ppn, esn, w_pos=6.0, v_terminal=-0.1)
+    for name, value in mpc.COST_WEIGHTS.items():
+        np.testing.assert_array_equal(getattr(default, name), np.full(5, value, np.float32))
+    np.testing.assert_array_equal(moved.w_pos, np.full(5, 6.0, np.float32))
+    np.testing.assert_array_equal(moved.w_heading, np.ones(5, np.float32))
+    np.testing.assert_allclose(moved.v_terminal, np.full(5, -0.1), rtol=1e-6)
+
+
 def _tiny_traj(status):
     t = len(status)
     return M.Trajectory(robot=jnp.zeros((t + 1, 4)), u=jnp.zeros((t, 2)),

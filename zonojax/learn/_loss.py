@@ -104,13 +104,14 @@ def as_batch(samples: PlannerSamples, dtype=None) -> PlannerBatch:
 
 def sample_problems(nets: dict, batch: PlannerBatch) -> mpc.MPCProblem:
     """The ESN-MPC problems of a batch (or of one sample): ``nets = {"ppn": ..., "esn":
-    ...}`` parameter trees, prior-mean latents (zeros)."""
+    ...}`` parameter trees, prior-mean latents (zeros), the paper's cost weights
+    (``zonojax.mpc.COST_WEIGHTS``)."""
     hist = batch.ped_history
     lead = hist.shape[:-3]
     dt = hist.dtype
     return mpc.MPCProblem(batch.x0, batch.goal, hist, batch.ped_mask, nets["ppn"], nets["esn"],
                           jnp.zeros(lead + hist.shape[-3:-2] + (LATENT_DIM,), dt),
-                          jnp.zeros(lead + (LATENT_DIM,), dt))
+                          jnp.zeros(lead + (LATENT_DIM,), dt), **mpc.cost_weights(lead, dt))
 
 
 def _safe_norm(v):

@@ -16,6 +16,7 @@ from zonojax.mpc._nlp import (
 from zonojax.mpc._passes import solve
 from zonojax.mpc._problem import (
     BRAKE,
+    COST_WEIGHTS,
     FEASIBLE,
     INFEASIBLE,
     RECOVERY,
@@ -28,6 +29,7 @@ from zonojax.mpc._problem import (
     Solution,
     Stats,
     WarmStart,
+    cost_weights,
     make_problem,
     problem_batch_axes,
     shift_warm_start,
@@ -38,6 +40,7 @@ from zonojax.mpc._scenarios import demo_params, random_problem, stack_problems
 
 __all__ = [
     "BRAKE",
+    "COST_WEIGHTS",
     "FEASIBLE",
     "INFEASIBLE",
     "RECOVERY",
@@ -54,6 +57,7 @@ __all__ = [
     "Stats",
     "WarmStart",
     "clearance",
+    "cost_weights",
     "demo_params",
     "first_displacement",
     "make_problem",

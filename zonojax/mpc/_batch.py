@@ -135,7 +135,8 @@ def _solve_batch_pass(problems, config, warm_start, lanes=None, active=None):
         problems, warm_start)
 
 
-_PER_PROBLEM = ("x0", "goal", "ped_history", "ped_mask", "ppn_latent", "esn_latent")
+_PER_PROBLEM = ("x0", "goal", "ped_history", "ped_mask", "ppn_latent", "esn_latent", "w_pos",
+                "w_heading", "v_terminal")
 
 
 def _take_problems(problems: MPCProblem, idx) -> MPCProblem:

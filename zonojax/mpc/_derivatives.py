@@ -13,7 +13,8 @@ from zonojax.mpc._implicit import solve_implicit_impl
 from zonojax.mpc._passes import solve_impl
 from zonojax.mpc._problem import MPCConfig, MPCProblem, WarmStart
 
-_JACOBIAN_FIELDS = ("goal", "x0", "ped_history", "ppn_latent", "esn_latent")
+_JACOBIAN_FIELDS = ("goal", "x0", "ped_history", "ppn_latent", "esn_latent", "w_pos",
+                    "w_heading", "v_terminal")
 
 
 def _plan_solver(implicit: bool):
@@ -31,16 +32,17 @@ def plan_jacobian(problem: MPCProblem, config: MPCConfig = MPCConfig(), wrt: str
                   warm_start: WarmStart | None = None, *, implicit: bool = False):
     """Sensitivity of the whole plan ``u (N, 2)`` to one array field of the problem.
 
-    ``wrt`` is ``"goal"``, ``"x0"``, ``"ped_history"``, ``"ppn_latent"`` or
-    ``"esn_latent"``; the result has shape ``(N, 2) + field.shape`` (``[..., q, j]``
-    first: ``jac[0]`` is the first input's sensitivity).
+    ``wrt`` is ``"goal"``, ``"x0"``, ``"ped_history"``, ``"ppn_latent"``,
+    ``"esn_latent"`` or one of the cost weights ``"w_pos"``, ``"w_heading"``,
+    ``"v_terminal"``; the result has shape ``(N, 2) + field.shape`` (``(N, 2)`` for a
+    weight; ``[..., q, j]`` first: ``jac[0]`` is the first input's sensitivity).
 
     By default forward-mode differentiation of the solver's iterations (every Newton step,
     multiplier update and the final selection), so derivatives follow the active set the
     solver ends on. ``implicit=True`` differentiates the KKT conditions at the returned plan
     instead (:func:`solve_implicit`; zero for ``INFEASIBLE`` and ``BRAKE`` plans). For the
     network parameters use :func:`plan_jvp`, or ``jax.grad`` of :func:`solve_implicit` for
-    a gradient w.r.t. every weight.
+    a gradient w.r.t. every network weight.
     """
     if wrt not in _JACOBIAN_FIELDS:
         raise ValueError(f"plan_jacobian: unknown field {wrt!r}; expected one of "

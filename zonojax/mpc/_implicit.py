@@ -10,7 +10,7 @@ KKT conditions ::
     w_B = bound,                                lam_j = 0   (j not in A)
 
 are differentiated in ``theta`` (every float field of the problem: pedestrian histories,
-goal, robot state, latents, network parameters, ``cost_scale``)::
+goal, robot state, latents, network parameters, the cost weights)::
 
     [[H_FF  G_AF^T] [dw_F ]     [d_theta grad_w L_F]
      [G_AF  0     ]] [dlam_A] = -[d_theta g_A        ]

@@ -7,6 +7,7 @@ The NLP, for inputs ``u = (u_q)_{q<N}`` (``u_q = (u_f, u_dtheta)``) and LIP stat
 ``x_{q+1} = step(x_q, u_q)``::
 
     min_u  W1 ||(p_N, v_N) - (goal, v_terminal)||^2 + W2 (theta_N - theta_goal)^2
+           (W1, W2, v_terminal: MPCProblem's w_pos, w_heading, v_terminal, traced)
     s.t.   u_lower <= u_q <= u_upper                                   (box, kept exactly)
            v_min <= v_{q+1} <= v_max                                   (2 N rows)
            A_q p_{q+1} - b_q <= 0   for every facet pair of Z^ego_q     (6 N rows)
@@ -51,7 +52,9 @@ class Context(NamedTuple):
     ppn: dict
     esn: dict
     esn_latent: jax.Array
-    cost_scale: jax.Array | None
+    w_pos: jax.Array  # () the cost weights and target (MPCProblem's, traced)
+    w_heading: jax.Array
+    v_terminal: jax.Array
     ped_extra: jax.Array  # (P, 1) m, speed_inflation * each pedestrian's observed speed
 
 
@@ -106,7 +109,8 @@ def make_context(problem: MPCProblem, config: MPCConfig) -> Context:
     prep = prepare(problem.ppn_params, problem.esn_params, problem.ped_history, mask, p0, goal,
                    problem.ppn_latent)
     return Context(x0, goal, theta_goal, prep, prep.mask, problem.ppn_params, problem.esn_params,
-                   problem.esn_latent, problem.cost_scale, _speed_extra(prep, config))
+                   problem.esn_latent, problem.w_pos, problem.w_heading, problem.v_terminal,
+                   _speed_extra(prep, config))
 
 
 def geometry(ctx: Context, config: MPCConfig, u_f0) -> Geometry:
@@ -212,13 +216,21 @@ def flat_rows(parts, mask):
 
 
 def terminal_cost(ctx: Context, config: MPCConfig, xs):
+    """``W1 (|p_N - goal|^2 + (v_N - v_terminal)^2) + W2 (theta_N - theta_goal)^2``, the
+    weights from the problem (traced).
+
+    The heading term is written ``(W2 d) d``, not ``W2 d^2``: XLA:CPU contracts a product
+    feeding an addition into one fused multiply-add, and while the weights were constants
+    the compiler dropped the factor ``1.0`` of ``W2``, leaving ``W1 a + d d``. ``W2 d^2``
+    adds a third product, and where the compiler then fuses ``W2 (d d)`` rather than
+    ``W1 a`` into the addition (it did in the batched solver's candidate ranking) the
+    result is rounded differently; ``(W2 d) d`` keeps the same two products, so the
+    paper's weights give the plans they gave as constants, bit for bit."""
     xn = xs[-1]
     dpos = xn[:2] - ctx.goal
-    w_pos, w_heading = config.w_pos, config.w_heading
-    if ctx.cost_scale is not None:
-        w_pos, w_heading = w_pos * ctx.cost_scale[0], w_heading * ctx.cost_scale[1]
-    return (w_pos * (jnp.sum(dpos**2) + (xn[2] - config.v_terminal) ** 2)
-            + w_heading * (xn[3] - ctx.theta_goal) ** 2)
+    d = xn[3] - ctx.theta_goal
+    return (ctx.w_pos * (jnp.sum(dpos**2) + (xn[2] - ctx.v_terminal) ** 2)
+            + (ctx.w_heading * d) * d)
 
 
 def precise(fn):

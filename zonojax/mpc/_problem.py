@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import operator
 from collections.abc import Mapping
+from types import MappingProxyType
 
 import jax
 import jax.numpy as jnp
@@ -39,11 +41,11 @@ class MPCConfig:
     Problem:
       horizon: N LIP steps (4).
       lip: LIP constants and bounds on ``u_f``, ``u_dtheta`` and ``v``.
-      w_pos: W1, weight of ``||(p_N, v_N) - (goal, v_terminal)||^2`` (3).
-      w_heading: W2, weight of ``(theta_N - theta_goal)^2`` (1); ``theta_goal`` is the
-        bearing from the robot's current position to the goal, unwrapped to within pi of
-        the current heading.
-      v_terminal: terminal sagittal velocity target (0 m/s).
+      (The cost weights ``W1``, ``W2`` and the terminal velocity target are not here: they
+      are traced problem data, :class:`MPCProblem`'s ``w_pos``, ``w_heading`` and
+      ``v_terminal``, set by :func:`make_problem`, so that changing them recompiles
+      nothing and derivatives w.r.t. them are ordinary derivatives w.r.t. the problem.
+      Passing them here raises ``TypeError``.)
       body_half_width: the robot body, two axis-aligned generators of this length (m)
         added to every ESN zonotope (0.15).
       sensing_radius: pedestrians whose current position is farther than this from the
@@ -142,9 +144,6 @@ class MPCConfig:
 
     horizon: int = 4
     lip: LIPParams = LIPParams()
-    w_pos: float = 3.0
-    w_heading: float = 1.0
-    v_terminal: float = 0.0
     body_half_width: float = 0.15
     sensing_radius: float | None = 4.0
     safety_margin: float = 0.0
@@ -199,9 +198,7 @@ class MPCConfig:
         if self.horizon + self.zonotope_index > 7:
             raise ValueError("MPCConfig needs 1 <= horizon and horizon + zonotope_index <= 7 "
                              f"(7 network zonotopes), got {self.horizon}, {self.zonotope_index}")
-        for name in ("w_pos", "w_heading", "body_half_width"):
-            real(name, 0.0)
-        real("v_terminal")
+        real("body_half_width", 0.0)
         real("safety_margin")  # any sign: < 0 tolerates that much overlap
         real("sensing_radius", 0.0, strict=True, optional=True)  # None: no radius
         real("safety_distance", 0.0, optional=True)  # None: the paper's rows
@@ -233,6 +230,36 @@ class MPCConfig:
         """Facet pairs per ego zonotope (4 ESN + 2 body generators)."""
         return 6
 
+    def __getattr__(self, name):
+        # only reached for attributes that do not exist: name the new place of the weights
+        if name in COST_WEIGHTS:
+            raise AttributeError(f"MPCConfig.{name} was removed: the cost weights are traced "
+                                 f"problem data now, MPCProblem.{name} (make_problem(..., "
+                                 f"{name}=...)); the paper's value is "
+                                 f"mpc.COST_WEIGHTS[{name!r}] = {COST_WEIGHTS[name]!r}")
+        raise AttributeError(f"'MPCConfig' object has no attribute {name!r}")
+
+
+# The terminal cost's weights and target (Table II): the defaults of make_problem.
+COST_WEIGHTS = MappingProxyType({"w_pos": 3.0, "w_heading": 1.0, "v_terminal": 0.0})
+
+_config_init = MPCConfig.__init__
+
+
+@functools.wraps(_config_init)
+def _checked_config_init(self, *args, **kwargs):
+    moved = [k for k in COST_WEIGHTS if k in kwargs]
+    if moved:
+        raise TypeError(f"MPCConfig does not take {', '.join(moved)}: the cost weights are "
+                        "traced problem data now, set with make_problem(..., "
+                        + ", ".join(f"{k}=..." for k in moved) + ") or "
+                        "problem.replace(...) (MPCProblem fields), so a change recompiles "
+                        "nothing")
+    _config_init(self, *args, **kwargs)
+
+
+MPCConfig.__init__ = _checked_config_init
+
 
 @struct.dataclass
 class MPCProblem:
@@ -247,9 +274,16 @@ class MPCProblem:
       ppn_params, esn_params: network parameter trees (``{'params': ...}``).
       ppn_latent: ``(P, 16)`` PPN latents (zeros = prior mean).
       esn_latent: ``(16,)`` ESN latent.
-      cost_scale: ``(2,)`` multipliers of ``W1`` and ``W2`` (``None`` = ones). The weights
-        themselves are static configuration; this traced factor is what the weight
-        sensitivity (``zonojax.sensitivity.weight_sensitivity``) differentiates.
+      w_pos: ``()`` W1, weight of ``||(p_N, v_N) - (goal, v_terminal)||^2`` (the paper's
+        3, ``COST_WEIGHTS``).
+      w_heading: ``()`` W2, weight of ``(theta_N - theta_goal)^2`` (1); ``theta_goal`` is
+        the bearing from the robot's current position to the goal, unwrapped to within pi
+        of the current heading.
+      v_terminal: ``()`` terminal sagittal velocity target (0 m/s).
+    The three cost fields are traced like the others: a new weight reuses the compiled
+    solver, ``jax.grad``/``jax.jacfwd`` w.r.t. them are derivatives w.r.t. the weights, and
+    a batch (``stack_problems``) holds one per problem, ``(B,)``. Build problems with
+    :func:`make_problem` (or ``cost_weights`` for batches built by hand).
     """
 
     x0: jax.Array
@@ -260,7 +294,9 @@ class MPCProblem:
     esn_params: dict
     ppn_latent: jax.Array
     esn_latent: jax.Array
-    cost_scale: jax.Array | None = None
+    w_pos: jax.Array
+    w_heading: jax.Array
+    v_terminal: jax.Array
 
     @property
     def max_pedestrians(self) -> int:
@@ -271,9 +307,42 @@ def _shape_error(name, expected, got):
     return ValueError(f"make_problem: {name} must have shape {expected}, got {tuple(got)}")
 
 
+def cost_weights(shape=(), dtype=None, *, w_pos=COST_WEIGHTS["w_pos"],
+                 w_heading=COST_WEIGHTS["w_heading"],
+                 v_terminal=COST_WEIGHTS["v_terminal"]) -> dict:
+    """The cost fields of :class:`MPCProblem` (``w_pos``, ``w_heading``, ``v_terminal``) as
+    arrays of ``shape`` and ``dtype`` (default JAX's float), for problems built by hand
+    (``MPCProblem(..., **cost_weights(lead))``, a batch's leading axes ``lead``); the
+    paper's values by default. Each value is a number or an array that broadcasts to
+    ``shape`` (``ValueError`` naming it otherwise, ``TypeError`` for a bool or a
+    non-number); Python numbers must be finite and the two weights ``>= 0``."""
+    dtype = dtype or jnp.zeros(()).dtype
+    shape = tuple(shape)
+    out = {}
+    for name, value in (("w_pos", w_pos), ("w_heading", w_heading), ("v_terminal", v_terminal)):
+        if isinstance(value, (bool, str, bytes)) or value is None:
+            raise TypeError(f"{name} must be a number or an array, got {value!r}")
+        if isinstance(value, numbers.Real):
+            lo = name != "v_terminal"
+            if not math.isfinite(value) or (lo and value < 0):
+                raise ValueError(f"{name} must be a finite number" + (" >= 0" if lo else "")
+                                 + f", got {value!r}")
+        arr = jnp.asarray(value, dtype)
+        try:
+            ok = jnp.broadcast_shapes(arr.shape, shape) == shape
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{name} must be a scalar or broadcast to shape {shape}, got "
+                             f"shape {arr.shape}")
+        out[name] = jnp.broadcast_to(arr, shape)
+    return out
+
+
 def make_problem(x0, goal, ped_history, ppn_params, esn_params, *, ped_mask=None,
                  max_pedestrians: int | None = None, ppn_latent=None, esn_latent=None,
-                 dtype=None) -> MPCProblem:
+                 w_pos=COST_WEIGHTS["w_pos"], w_heading=COST_WEIGHTS["w_heading"],
+                 v_terminal=COST_WEIGHTS["v_terminal"], dtype=None) -> MPCProblem:
     """Build an :class:`MPCProblem`, padding the crowd to ``max_pedestrians`` rows.
 
     Args:
@@ -285,8 +354,12 @@ def make_problem(x0, goal, ped_history, ppn_params, esn_params, *, ped_mask=None
         recompiling when the crowd changes.
       ppn_latent: ``(n, 16)`` or ``(P, 16)`` (padded with zeros), default zeros;
         esn_latent: ``(16,)``, default zeros.
+      w_pos, w_heading, v_terminal: the terminal cost's weights W1, W2 and velocity target
+        (m/s), scalars (numbers or 0-d arrays, traced under ``jit``); the paper's 3, 1 and
+        0 by default (``COST_WEIGHTS``).
     Only static shapes are checked (``ValueError`` naming the argument), so this also
-    works on traced arrays inside ``jit`` / ``vmap``.
+    works on traced arrays inside ``jit`` / ``vmap``; weights given as Python numbers must
+    be finite (``w_pos``, ``w_heading`` ``>= 0``).
     """
     dtype = dtype or jnp.zeros(()).dtype
     x0 = jnp.asarray(x0, dtype)
@@ -339,12 +412,19 @@ def make_problem(x0, goal, ped_history, ppn_params, esn_params, *, ped_mask=None
                   else jnp.asarray(esn_latent, dtype))
     if esn_latent.shape != (LATENT_DIM,):
         raise _shape_error("esn_latent", f"({LATENT_DIM},)", esn_latent.shape)
-    return MPCProblem(x0, goal, hist, mask, ppn_params, esn_params, ppn_latent, esn_latent)
+    try:
+        weights = cost_weights((), dtype, w_pos=w_pos, w_heading=w_heading,
+                               v_terminal=v_terminal)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"make_problem: {err}") from None
+    return MPCProblem(x0, goal, hist, mask, ppn_params, esn_params, ppn_latent, esn_latent,
+                      **weights)
 
 
 def problem_batch_axes() -> MPCProblem:
-    """``in_axes`` for ``jax.vmap`` over problems that share the network parameters."""
-    return MPCProblem(0, 0, 0, 0, None, None, 0, 0)
+    """``in_axes`` for ``jax.vmap`` over problems that share the network parameters (the
+    cost weights are per problem, like the crowd)."""
+    return MPCProblem(0, 0, 0, 0, None, None, 0, 0, 0, 0, 0)
 
 
 @struct.dataclass

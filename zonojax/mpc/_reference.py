@@ -8,7 +8,7 @@ same network parameters: the PPN and ESN are written as CasADi expressions (dens
 and ``fmax(0, .)``) of the decision variables, the containment constraint as both signed
 rows of every facet pair (the same set, smooth), the pedestrian constraint as the exact
 ``mmax`` of its facet rows. One :class:`ReferenceSolver` is built per crowd size and
-reused for every scenario (scenario data are NLP parameters).
+reused for every scenario (scenario data, the cost weights included, are NLP parameters).
 """
 
 from __future__ import annotations
@@ -98,7 +98,9 @@ class ReferenceSolver:
     Args:
       ppn_params, esn_params: the same parameter trees :class:`MPCProblem` holds.
       n_peds: number of pedestrian slots (masked slots are inactive).
-      config: :class:`zonojax.mpc.MPCConfig` (horizon, weights, bounds, body, margin).
+      config: :class:`zonojax.mpc.MPCConfig` (horizon, bounds, body, margin); the cost
+        weights are NLP parameters, read from each problem (``MPCProblem.w_pos``,
+        ``w_heading``, ``v_terminal``), so one built solver serves any weights.
       max_iter: IPOPT iteration cap (the authors used 50).
       ipopt_options: extra IPOPT options.
     """
@@ -127,7 +129,9 @@ class ReferenceSolver:
         mask = ca.SX.sym("mask", n_peds)
         zp = ca.SX.sym("zp", n_peds * LATENT_DIM)
         ze = ca.SX.sym("ze", LATENT_DIM)
-        params = ca.vertcat(x0, goal, th_goal, hist, mask, zp, ze)
+        w_pos, w_heading, v_terminal = (ca.SX.sym(k) for k in ("w_pos", "w_heading",
+                                                               "v_terminal"))
+        params = ca.vertcat(x0, goal, th_goal, hist, mask, zp, ze, w_pos, w_heading, v_terminal)
         # LIP rollout
         co = lipmod.step_coefficients(lip)
         a, b = co.a, co.b
@@ -143,8 +147,8 @@ class ReferenceSolver:
             th = th + ud
             pos.append(ca.vertcat(px, py))
             vel.append(v)
-        cost = (cfg.w_pos * ((px - goal[0]) ** 2 + (py - goal[1]) ** 2 + (v - cfg.v_terminal) ** 2)
-                + cfg.w_heading * (th - th_goal) ** 2)
+        cost = (w_pos * ((px - goal[0]) ** 2 + (py - goal[1]) ** 2 + (v - v_terminal) ** 2)
+                + w_heading * (th - th_goal) ** 2)
         p0 = x0[0:2]
         # pedestrians (PPN on the MPC's first displacement)
         peds, nb = [], ca.SX.zeros(OBS_LEN * 2)
@@ -210,9 +214,11 @@ class ReferenceSolver:
         bearing = math.atan2(d[1], d[0])
         th_goal = x0[3] + math.atan2(math.sin(bearing - x0[3]), math.cos(bearing - x0[3]))
         # hist[k] as a 2 x 8 column-major block: x0, y0, x1, y1, ...
+        weights = [float(np.asarray(getattr(problem, k), float))
+                   for k in ("w_pos", "w_heading", "v_terminal")]
         return np.concatenate([x0, goal, [th_goal], hist.reshape(-1), mask.astype(float),
                                np.asarray(problem.ppn_latent, float).reshape(-1),
-                               np.asarray(problem.esn_latent, float)])
+                               np.asarray(problem.esn_latent, float), weights])
 
     def constraint_values(self, problem, u) -> dict:
         """Constraint values of the plan ``u (N, 2)`` from the CasADi expressions, in the

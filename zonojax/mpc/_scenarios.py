@@ -161,4 +161,5 @@ def stack_problems(problems) -> MPCProblem:
         return jnp.asarray(out[index] if repeated else out)
 
     return MPCProblem(stk("x0"), stk("goal"), stk("ped_history"), stk("ped_mask"),
-                      first.ppn_params, first.esn_params, stk("ppn_latent"), stk("esn_latent"))
+                      first.ppn_params, first.esn_params, stk("ppn_latent"), stk("esn_latent"),
+                      stk("w_pos"), stk("w_heading"), stk("v_terminal"))

@@ -5,10 +5,8 @@ All derivatives are exact for the solver's own iterations (they follow the activ
 solver ends on):
 
 * **Unrolled (forward mode)** through every solver iteration (``jax.jacfwd``/``jax.jvp`` of
-  :func:`zonojax.mpc.solve`): pedestrians, goal, robot state, network parameters.
-* The cost weights ``W1``/``W2`` are static configuration of the solver; their derivative
-  goes through the traced factor ``MPCProblem.cost_scale`` the cost is multiplied by, with
-  the same forward mode.
+  :func:`zonojax.mpc.solve`): pedestrians, goal, robot state, network parameters and the
+  cost weights ``W1``/``W2`` (``MPCProblem.w_pos``/``w_heading``, traced problem data).
 
 Outputs studied: ``u0 = (u_f, u_dtheta)`` of the first step (m, rad) and the *clearance*
 ``min_{k, q} margin(Z^mink_{k,q}, c^k_q)`` (m): how far the closest predicted pedestrian
@@ -164,31 +162,27 @@ def layer_sensitivity(problem: mpc.MPCProblem, config: mpc.MPCConfig = DEFAULT_C
 
 def weight_sensitivity(problem: mpc.MPCProblem, config: mpc.MPCConfig = DEFAULT_CONFIG):
     """Derivative of the whole plan ``u (N, 2)`` and of the studied outputs w.r.t. the cost
-    weights ``W1`` (``config.w_pos``) and ``W2`` (``config.w_heading``).
+    weights ``W1`` (``problem.w_pos``) and ``W2`` (``problem.w_heading``), per unit weight,
+    at the problem's weights.
 
-    The weights are static configuration of the solver; the derivative is taken through the
-    traced factor ``MPCProblem.cost_scale`` (cost ``= s1 W1 (...) + s2 W2 (...)`` at ``s = 1``),
-    forward mode through the solver's iterations like every other derivative here, and
-    divided by the weight: ``d/dW1 = (1 / W1) d/ds1``.
+    The weights are traced problem data; the derivative is forward mode through the
+    solver's iterations like every other derivative here.
 
     Returns ``{"W1": {"u": (N, 2), "outputs": (3,)}, "W2": {...}}`` (numpy); ``outputs`` is
     ``(u_f, u_dtheta, clearance)`` of the first step.
     """
-    base = problem.replace(cost_scale=jnp.ones(2, problem.x0.dtype))
-    du, dout = _weight_jacobian(base, config)
-    out = {}
-    for j, (name, w) in enumerate((("W1", config.w_pos), ("W2", config.w_heading))):
-        out[name] = {"u": np.asarray(du[..., j]) / w, "outputs": np.asarray(dout[..., j]) / w}
-    return out
+    du, dout = _weight_jacobian(problem, config)
+    return {name: {"u": np.asarray(du[..., j]), "outputs": np.asarray(dout[..., j])}
+            for j, name in enumerate(("W1", "W2"))}
 
 
 @partial(jax.jit, static_argnames=("config",))
-def _weight_jacobian(base: mpc.MPCProblem, config: mpc.MPCConfig):
-    def f(scale):
-        o, sol = _solve_outputs(base.replace(cost_scale=scale), config)
+def _weight_jacobian(problem: mpc.MPCProblem, config: mpc.MPCConfig):
+    def f(w):
+        o, sol = _solve_outputs(problem.replace(w_pos=w[0], w_heading=w[1]), config)
         return sol.u, _flat(o)
 
-    return jax.jacfwd(f)(base.cost_scale)
+    return jax.jacfwd(f)(jnp.stack([problem.w_pos, problem.w_heading]))
 
 
 def heatmap(problem: mpc.MPCProblem, config: mpc.MPCConfig, index: int, xs, ys,

@@ -46,9 +46,9 @@ Why ``lip_mpc_cv`` has its own solver, not ``zonojax.mpc``'s machinery (issue 31
   closed-loop results, which issue 31 keeps as they are.
 * What it shares: the LIP model, its bounds and its closed form from :mod:`zonojax.lip`
   (:func:`zonojax.lip.rollout` for the states, :func:`zonojax.lip.steady_foot` for the
-  first plan, the foot placement ESN-MPC's cold start also keeps the speed with), the
-  cost weights and horizon of :class:`zonojax.mpc.MPCConfig`'s defaults, the status codes
-  of ``zonojax.mpc`` and the closed loop's ``Planner`` / ``plan_info`` interface.
+  first plan, the foot placement ESN-MPC's cold start also keeps the speed with), ESN-MPC's
+  default cost weights (``zonojax.mpc.COST_WEIGHTS``) and horizon, the status codes of
+  ``zonojax.mpc`` and the closed loop's ``Planner`` / ``plan_info`` interface.
 """
 
 from __future__ import annotations
@@ -75,21 +75,30 @@ def _freeze_enxt(params, dp):
     return {"params": p}
 
 
-def observation_problem(obs, ppn_params, esn_params):
+def observation_problem(obs, ppn_params, esn_params, **cost):
     """The :class:`zonojax.mpc.MPCProblem` ESN-MPC solves for an observation (one trial's,
-    or a batch's with leading axes on ``obs``): prior-mean latents."""
+    or a batch's with leading axes on ``obs``): prior-mean latents; ``cost``: the cost
+    weights (``w_pos``, ``w_heading``, ``v_terminal``; default the paper's,
+    :func:`zonojax.mpc.cost_weights`)."""
     from zonojax import mpc
 
     dt = obs.robot.dtype
     lead = obs.robot.shape[:-1]
     return mpc.MPCProblem(obs.robot, obs.goal, obs.ped_histories, obs.ped_mask, ppn_params,
                           esn_params, jnp.zeros(obs.ped_histories.shape[:-2] + (LATENT_DIM,), dt),
-                          jnp.zeros(lead + (LATENT_DIM,), dt))
+                          jnp.zeros(lead + (LATENT_DIM,), dt), **mpc.cost_weights(lead, dt, **cost))
 
 
 def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bool = True,
-            name: str | None = None, lanes: int | None = None) -> Planner:
+            name: str | None = None, lanes: int | None = None, *, w_pos: float | None = None,
+            w_heading: float | None = None, v_terminal: float | None = None) -> Planner:
     """ESN-MPC (``coupled``) or its decoupled baseline as a closed-loop planner.
+
+    ``config``: the solver's :class:`zonojax.mpc.MPCConfig` (default ``MPCConfig()``);
+    ``w_pos``, ``w_heading``, ``v_terminal``: the cost weights W1, W2 and the terminal
+    velocity target of every problem it solves (finite numbers, the weights ``>= 0``;
+    ``None``: the paper's, ``zonojax.mpc.COST_WEIGHTS``); the planner puts them in its
+    problems (:class:`zonojax.mpc.MPCProblem` fields), held fixed like its networks.
 
     ``capacity``: the MPC's fixed maximum of pedestrians (the nearest sensed ones).
     The planner's ``draw`` gives the solution's zonotopes (ego with body, pedestrians).
@@ -111,8 +120,14 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
             raise ValueError("lanes: only the coupled esn_mpc planner solves its trials as "
                              "one work queue")
         lanes = static_int("esn_mpc", "lanes", lanes, lo=1)
+    cost = {}
+    for key, value in (("w_pos", w_pos), ("w_heading", w_heading), ("v_terminal", v_terminal)):
+        if value is not None:
+            cost[key] = finite_real("esn_mpc", key, value,
+                                    lo=None if key == "v_terminal" else 0.0)
 
-    problem = observation_problem
+    def problem(obs, ppn, esn):
+        return observation_problem(obs, ppn, esn, **cost)
 
     def nets(carry, obs):
         if coupled:
@@ -154,7 +169,8 @@ def esn_mpc(ppn_params, esn_params, config=None, capacity: int = 30, coupled: bo
 class CVMPCConfig:
     """LIP-MPC with constant-velocity disc predictions (the no-ESN baseline).
 
-    Cost and bounds as :class:`zonojax.mpc.MPCConfig` (W1 = 3, W2 = 1, N = 4). Solver: a
+    Cost and bounds as ESN-MPC's defaults (W1 = 3, W2 = 1, ``zonojax.mpc.COST_WEIGHTS``;
+    N = 4, :class:`zonojax.mpc.MPCConfig`); here the weights are static. Solver: a
     quadratic penalty ``rho * sum max(0, g)^2`` on the velocity bounds and the disc
     constraints with ``rho`` in ``penalties``, ``newton_steps`` projected Newton steps per
     penalty on the input box (Hessian by autodiff, Levenberg damping, the best of a few step

@@ -71,9 +71,14 @@ def test_good_scenario_options_and_shipped_example():
     assert (opts["safety_distance"], opts["prediction_inflation"], opts["clearance_growth"],
             opts["speed_inflation"], opts["recovery_horizon"]) == (0.5, 0.1, 0.05, 0.15, 10)
     assert isinstance(opts["recovery_horizon"], int)
+    d = _good()
+    d["options"].update(w_pos=6, w_heading=0.5, v_terminal=-0.05)  # the cost (make_problem)
+    opts = parse_scenario(d)["options"]
+    assert (opts["w_pos"], opts["w_heading"], opts["v_terminal"]) == (6.0, 0.5, -0.05)
     for bad in ({"safety_distance": -1.0}, {"clearance_growth": "x"},
                 {"prediction_inflation": -0.1}, {"speed_inflation": -0.1},
-                {"recovery_horizon": 2.5}):
+                {"recovery_horizon": 2.5}, {"w_pos": -1.0}, {"w_heading": "x"},
+                {"v_terminal": None}):
         d = _good()
         d["options"].update(bad)
         with pytest.raises(ValueError, match=f"options.{next(iter(bad))}"):

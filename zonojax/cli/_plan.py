@@ -14,6 +14,7 @@ Scenario schema (metres, radians, global frame)::
         "safety_distance": null,         # d (m): keep it from the predicted zonotopes
         "prediction_inflation": 0.0, "clearance_growth": 0.0,   # with safety_distance
         "speed_inflation": 0.0, "recovery_horizon": 0,          # with safety_distance
+        "w_pos": 3.0, "w_heading": 1.0, "v_terminal": 0.0,      # the cost (make_problem)
         "polish": true                   # MPCConfig.polish; on here (one solve: ~2 s more
       }                                  # compile), off in the library's default
     }
@@ -22,7 +23,9 @@ Every field is checked before anything is solved (``ValueError`` naming the fiel
 keys at the top level, in ``robot`` or in ``options`` are errors (no silently ignored
 typo); ``max_pedestrians`` is an integer >= the number of pedestrians; the numeric
 options get ``MPCConfig``'s checks (``ped_penalty`` null or > 0, ``sensing_radius`` null or
-> 0, ``safety_margin`` finite, ``max_iter`` an integer >= 1).
+> 0, ``safety_margin`` finite, ``max_iter`` an integer >= 1); the cost weights ``w_pos`` and
+``w_heading`` are finite numbers >= 0 and ``v_terminal`` finite (problem data, not
+``MPCConfig``: :func:`zonojax.mpc.make_problem`).
 
 ``--weights pretrained|finetuned`` picks the weight set of the networks (``zonojax.models``'s
 ``WEIGHT_SETS``; default pretrained): ``finetuned`` reads ESN (and PPN, if the set has its
@@ -47,11 +50,12 @@ from zonojax.cli._common import add_weights_argument
 _OPTION_KEYS = {"max_pedestrians", "networks", "holdout", "ped_penalty", "safety_margin",
                 "sensing_radius", "max_iter", "polish", "safety_distance",
                 "prediction_inflation", "clearance_growth", "speed_inflation",
-                "recovery_horizon"}
+                "recovery_horizon", "w_pos", "w_heading", "v_terminal"}
 _CONFIG_KEYS = ("ped_penalty", "safety_margin", "sensing_radius", "max_iter", "polish",
                 "safety_distance", "prediction_inflation", "clearance_growth",
                 "speed_inflation", "recovery_horizon")
 _NULLABLE = ("ped_penalty", "sensing_radius", "safety_distance")
+_COST_KEYS = ("w_pos", "w_heading", "v_terminal")  # make_problem's, not MPCConfig's
 _TOP_KEYS = ("robot", "goal", "pedestrians", "options")
 _ROBOT_KEYS = ("x", "y", "v", "theta")
 
@@ -127,6 +131,12 @@ def _options(options, n) -> dict:
     if "recovery_horizon" in options:
         out["recovery_horizon"] = _int(options["recovery_horizon"], "options.recovery_horizon",
                                        0)
+    for key in _COST_KEYS:
+        if key in options:
+            out[key] = _num(options[key], f"options.{key}")
+            if key != "v_terminal" and out[key] < 0:
+                raise ValueError(f"scenario field 'options.{key}' must be >= 0, got "
+                                 f"{options[key]!r}")
     for key in _CONFIG_KEYS:  # MPCConfig's own checks (ranges), named like the scenario's
         if key in out:
             try:
@@ -220,7 +230,8 @@ def plan(scenario: dict, weights: str = "pretrained") -> dict:
     ppn, esn, kind = _networks(opts.get("networks"), opts.get("holdout", "univ"), weights)
     hist = np.asarray(scenario["pedestrians"], float).reshape(n, 8, 2)
     problem = mpc.make_problem(scenario["x0"], scenario["goal"], hist, ppn, esn,
-                               max_pedestrians=p_max)
+                               max_pedestrians=p_max,
+                               **{key: opts[key] for key in _COST_KEYS if key in opts})
     t0 = time.perf_counter()
     sol = jax.block_until_ready(mpc.solve(problem, config))
     t_first = time.perf_counter() - t0

@@ -76,3 +76,34 @@ def trace_count():
 def _keep_memory_maps_below_the_limit():
     yield
     release_compiled_programs_if_near_map_limit(fraction=0.6)
+
+
+# Shared inputs. Session-scoped: each xdist worker builds them once (the demo networks alone
+# cost ~20 s of flax initialisation), and tests that only read them share the same arrays.
+
+@pytest.fixture(scope="session")
+def demo_nets():
+    """``(ppn_params, esn_params)`` of the untrained demo networks
+    (``zonojax.mpc.demo_params``): for solver tests that need networks of the planner's
+    shapes, not trained ones."""
+    from zonojax import mpc
+
+    return mpc.demo_params()
+
+
+@pytest.fixture(scope="session")
+def univ_nets():
+    """The shipped networks of the UNIV holdout, ``{"ppn": params, "esn": params}``."""
+    from zonojax.models import load_pretrained
+
+    return {"ppn": load_pretrained("ppn", "univ"), "esn": load_pretrained("esn", "univ")}
+
+
+@pytest.fixture(scope="session")
+def example_problem(univ_nets):
+    """The sensitivity study's example problem (``zonojax.sensitivity.example_problem``:
+    three pedestrians in four slots) with the shipped UNIV networks, as notebook 05 solves
+    it."""
+    from zonojax import sensitivity
+
+    return sensitivity.example_problem(univ_nets["ppn"], univ_nets["esn"])

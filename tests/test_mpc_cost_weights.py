@@ -20,20 +20,15 @@ CFG = mpc.MPCConfig()
 
 
 @pytest.fixture(scope="module")
-def nets():
-    return mpc.demo_params()
-
-
-@pytest.fixture(scope="module")
-def problem(nets):
+def problem(demo_nets):
     """Three pedestrians, one of them next to the plan; solved at the weights moved below
     (an infeasible problem's least-violating plan would not make a comparison)."""
-    pp, ep = nets
+    pp, ep = demo_nets
     return mpc.random_problem(np.random.default_rng(11), pp, ep, 3, P, goal=(10.0, 5.0))
 
 
-def test_make_problem_sets_the_paper_weights_as_arrays(nets):
-    pp, ep = nets
+def test_make_problem_sets_the_paper_weights_as_arrays(demo_nets):
+    pp, ep = demo_nets
     prob = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 1.0], np.zeros((0, 8, 2)), pp, ep,
                             max_pedestrians=2)
     assert dict(mpc.COST_WEIGHTS) == {"w_pos": 3.0, "w_heading": 1.0, "v_terminal": 0.0}
@@ -59,8 +54,8 @@ def test_make_problem_sets_the_paper_weights_as_arrays(nets):
     ({"w_heading": None}, TypeError, r"make_problem: w_heading must be a number"),
     ({"w_pos": np.ones(2)}, ValueError, r"make_problem: w_pos must be a scalar .* got shape"),
 ])
-def test_make_problem_checks_the_weights(nets, bad, exc, match):
-    pp, ep = nets
+def test_make_problem_checks_the_weights(demo_nets, bad, exc, match):
+    pp, ep = demo_nets
     with pytest.raises(exc, match=match):
         mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 1.0], [], pp, ep, **bad)
 
@@ -129,7 +124,7 @@ def test_batches_and_vmap_carry_one_weight_per_problem(problem, trace_count):
 
 
 @pytest.mark.slow
-def test_weight_gradient_of_the_plan_cost_matches_finite_differences(nets):
+def test_weight_gradient_of_the_plan_cost_matches_finite_differences(demo_nets):
     """In float64 with tight tolerances, on a problem where the weights trade the goal
     against the heading and the speed (the robot at 0.6 m/s, the goal 2.7 m away at 22
     degrees; every solve below ends ``SOLVED``): ``jax.grad`` (reverse mode, the implicit
@@ -139,7 +134,7 @@ def test_weight_gradient_of_the_plan_cost_matches_finite_differences(nets):
     derivative is the partial one); the plan's forward-mode derivative through the solver's
     iterations (``jax.jacfwd`` and ``plan_jacobian(..., "w_pos")``) against the re-solved
     plans; ``vmap`` of the gradient over three weight sets, without NaN."""
-    pp, ep = nets
+    pp, ep = demo_nets
     cfg = mpc.MPCConfig(tol_opt=1e-10, tol_feas=1e-10, max_iter=80, inner_iter=20)
     names = ("w_pos", "w_heading", "v_terminal")
     with jax.enable_x64(True):

@@ -10,19 +10,12 @@ import numpy as np
 import pytest
 
 from zonojax import mpc
-from zonojax import sensitivity as sens
-from zonojax.models import load_pretrained
 
 # on test_sensitivity.py's xdist worker: the same example problem and solver programs
 pytestmark = pytest.mark.xdist_group("sensitivity")
 
 CFG = mpc.MPCConfig()
 H = 1e-2  # finite-difference step (m, m/s, rad)
-
-
-@pytest.fixture(scope="module")
-def problem():
-    return sens.example_problem(load_pretrained("ppn", "univ"), load_pretrained("esn", "univ"))
 
 
 def _central_difference(solve_at, x, h=H):
@@ -56,22 +49,22 @@ def _zero_tangent(problem):
     return jax.tree_util.tree_map(jnp.zeros_like, problem)
 
 
-def test_plan_jacobian_and_jvp_check_their_arguments(problem):
+def test_plan_jacobian_and_jvp_check_their_arguments(example_problem):
     with pytest.raises(ValueError, match="expected one of goal, x0"):
-        mpc.plan_jacobian(problem, CFG, "robot")
+        mpc.plan_jacobian(example_problem, CFG, "robot")
     with pytest.raises(TypeError, match="plan_jacobian: implicit must be a bool"):
-        mpc.plan_jacobian(problem, CFG, "goal", implicit="yes")
+        mpc.plan_jacobian(example_problem, CFG, "goal", implicit="yes")
     with pytest.raises(TypeError, match="plan_jvp: implicit must be a bool"):
-        mpc.plan_jvp(problem, _zero_tangent(problem), CFG, implicit=1)
+        mpc.plan_jvp(example_problem, _zero_tangent(example_problem), CFG, implicit=1)
 
 
 @pytest.mark.slow
-def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
+def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(example_problem):
     """d u / d goal and d u / d x0 of a solved plan and of an INFEASIBLE one, in one vmapped
     jacfwd: central differences of re-solved plans for the first, exact zeros for the
     second."""
-    blocked = _crowd_on_the_robot(problem)
-    assert int(mpc.solve(problem, CFG).status) == mpc.SOLVED
+    blocked = _crowd_on_the_robot(example_problem)
+    assert int(mpc.solve(example_problem, CFG).status) == mpc.SOLVED
     assert int(mpc.solve(blocked, CFG).status) == mpc.INFEASIBLE
 
     def plan_and_jacobians(p):
@@ -82,14 +75,14 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
         return u, cost, jac
 
     fn = jax.jit(jax.vmap(plan_and_jacobians, in_axes=(mpc.problem_batch_axes(),)))
-    u, cost, (j_goal, j_x0) = fn(mpc.stack_problems([problem, blocked]))
+    u, cost, (j_goal, j_x0) = fn(mpc.stack_problems([example_problem, blocked]))
     u, j_goal, j_x0 = np.asarray(u), np.asarray(j_goal), np.asarray(j_x0)
     assert j_goal.shape == (2, CFG.horizon, 2, 2) and j_x0.shape == (2, CFG.horizon, 2, 4)
     assert np.all(np.isfinite(j_goal)) and np.all(np.isfinite(j_x0))
     # the values are those of mpc.solve up to float32 rounding (vmap compiles another
     # program), which the nearly flat late headings amplify to ~1e-3 rad: those are held
     # to the same cost instead
-    for i, p in enumerate((problem, blocked)):
+    for i, p in enumerate((example_problem, blocked)):
         ref = mpc.solve(p, CFG)
         np.testing.assert_allclose(_well_determined(u[i]), _well_determined(np.asarray(ref.u)),
                                    atol=1e-4)
@@ -100,39 +93,39 @@ def test_vmapped_jacobians_match_fd_and_are_zero_without_a_kkt_point(problem):
     np.testing.assert_array_equal(j_x0[1], 0.0)
 
     for field, jac in (("goal", j_goal[0]), ("x0", j_x0[0])):
-        base = getattr(problem, field)
+        base = getattr(example_problem, field)
         fd = _central_difference(
             lambda v, field=field, base=base: mpc.solve(
-                problem.replace(**{field: jnp.asarray(v, base.dtype)}), CFG).u,
+                example_problem.replace(**{field: jnp.asarray(v, base.dtype)}), CFG).u,
             base)
         np.testing.assert_allclose(_well_determined(jac), _well_determined(fd),
                                    rtol=0.05, atol=4e-3, err_msg=field)
     assert np.abs(j_goal[0, :2]).max() > 0.05  # the goal does move the first two steps
     # plan_jacobian's implicit route is this derivative, one problem at a time
-    np.testing.assert_allclose(mpc.plan_jacobian(problem, CFG, "goal", implicit=True),
+    np.testing.assert_allclose(mpc.plan_jacobian(example_problem, CFG, "goal", implicit=True),
                                j_goal[0], atol=1e-4)
     assert np.abs(j_x0[0, 0]).max() > 0.1  # and so does the robot's state
 
     # a smaller crowd is a different mask, not a different program
-    fewer = problem.replace(ped_mask=problem.ped_mask.at[2].set(False))
+    fewer = example_problem.replace(ped_mask=example_problem.ped_mask.at[2].set(False))
     u2, _, _ = fn(mpc.stack_problems([fewer, blocked]))
     assert np.all(np.isfinite(np.asarray(u2)))
     assert fn._cache_size() == 1
 
 
 @pytest.mark.slow
-def test_reverse_mode_gradient_wrt_network_weights_matches_finite_differences(problem):
+def test_reverse_mode_gradient_wrt_network_weights_matches_finite_differences(example_problem):
     """``jax.grad`` w.r.t. every ESN weight (what the unrolled while_loop cannot do): its
     inner product with a random direction equals the central difference of re-solved plans
     along that direction."""
     weights = np.array([[1.0, 3.0], [0.0, 1.0]])  # a scalar of the first two steps
 
     def objective(esn_params, solver):
-        u = solver(problem.replace(esn_params=esn_params), CFG).u
+        u = solver(example_problem.replace(esn_params=esn_params), CFG).u
         return jnp.sum(u[:2] * weights)
 
-    grad = jax.jit(jax.grad(lambda ep: objective(ep, mpc.solve_implicit)))(problem.esn_params)
-    leaves, treedef = jax.tree_util.tree_flatten(problem.esn_params)
+    grad = jax.jit(jax.grad(lambda ep: objective(ep, mpc.solve_implicit)))(example_problem.esn_params)
+    leaves, treedef = jax.tree_util.tree_flatten(example_problem.esn_params)
     keys = jax.random.split(jax.random.PRNGKey(0), len(leaves))
     direction = jax.tree_util.tree_unflatten(
         treedef, [0.01 * jax.random.normal(k, x.shape, x.dtype) for k, x in zip(keys, leaves)])
@@ -141,13 +134,13 @@ def test_reverse_mode_gradient_wrt_network_weights_matches_finite_differences(pr
     assert all(np.all(np.isfinite(np.asarray(g))) for g in jax.tree_util.tree_leaves(grad))
 
     def shifted(eps):
-        return jax.tree_util.tree_map(lambda a, d: a + eps * d, problem.esn_params, direction)
+        return jax.tree_util.tree_map(lambda a, d: a + eps * d, example_problem.esn_params, direction)
 
     eps = 0.5  # a 0.005-scale change of every weight
     fd = (float(objective(shifted(eps), mpc.solve)) - float(objective(shifted(-eps), mpc.solve))) / (2 * eps)
     assert abs(fd) > 1e-3  # the direction does move the plan
     np.testing.assert_allclose(along, fd, rtol=0.02, atol=2e-4)
     # forward mode of the same rule (plan_jvp's implicit route) gives the same number
-    _, du = mpc.plan_jvp(problem, _zero_tangent(problem).replace(esn_params=direction), CFG,
+    _, du = mpc.plan_jvp(example_problem, _zero_tangent(example_problem).replace(esn_params=direction), CFG,
                          implicit=True)
     np.testing.assert_allclose(float(jnp.sum(du[:2] * weights)), along, rtol=1e-3, atol=1e-6)

@@ -22,11 +22,6 @@ D = 0.5
 CFG = mpc.MPCConfig(safety_distance=D)
 
 
-@pytest.fixture(scope="module")
-def nets():
-    return mpc.demo_params()
-
-
 def _standing(points):
     """Histories ``(n, 8, 2)`` of pedestrians standing at ``points``."""
     pts = np.asarray(points, float).reshape(-1, 2)
@@ -66,13 +61,13 @@ def _problems(nets):
     return out
 
 
-def test_plans_keep_d_from_every_predicted_zonotope(nets):
+def test_plans_keep_d_from_every_predicted_zonotope(demo_nets):
     """Every plan the solver calls feasible keeps its planned positions at least d from
     every point of each observed pedestrian's zonotope (brute-force polygon distance);
     ``solved`` plans also pass the stationarity test."""
     checked = 0
     statuses = []
-    for prob in _problems(nets):
+    for prob in _problems(demo_nets):
         sol = mpc.solve(prob, CFG)
         status = int(sol.status)
         statuses.append(status)
@@ -94,9 +89,9 @@ def test_plans_keep_d_from_every_predicted_zonotope(nets):
     assert checked >= 20, (checked, statuses)
 
 
-def test_clearance_rows_are_zonotope_margins(nets):
+def test_clearance_rows_are_zonotope_margins(demo_nets):
     """plan_margins' pedestrian rows are ``d - margin(Z^k_q, p_{q+1})`` exactly."""
-    prob = _problems(nets)[0]
+    prob = _problems(demo_nets)[0]
     u = jnp.tile(jnp.asarray([[0.1, 0.05]]), (4, 1))
     m = mpc.plan_margins(prob, CFG, u)
     geo = mpc.plan_geometry(prob, CFG, u[0, 0])
@@ -107,11 +102,11 @@ def test_clearance_rows_are_zonotope_margins(nets):
                                atol=1e-5)
 
 
-def test_speed_inflation_adds_each_pedestrians_speed(nets):
+def test_speed_inflation_adds_each_pedestrians_speed(demo_nets):
     """``speed_inflation`` raises pedestrian k's rows by ``speed_inflation * v_k`` (``v_k``
     its last observed displacement over 0.4 s, recomputed here), and a returned feasible
     plan keeps that much more than d from the zonotopes (brute-force polygon distance)."""
-    pp, ep = nets
+    pp, ep = demo_nets
     tau = 0.2
     cfg = mpc.MPCConfig(safety_distance=D, speed_inflation=tau)
     step = np.array([[-0.6, 0.0], [0.0, 0.1], [0.0, 0.0]])  # m per 0.4 s: 1.5, 0.25, 0 m/s
@@ -150,10 +145,10 @@ def _braking_clearance(prob):
     return float(jnp.min(jnp.where(prob.ped_mask[:, None], marg, jnp.inf)))
 
 
-def test_recovery_keeps_at_least_the_clearance_of_braking(nets):
+def test_recovery_keeps_at_least_the_clearance_of_braking(demo_nets):
     """No plan can keep d (pedestrians standing within d of the robot, or walking into
     it): the status is RECOVERY and the plan's smallest clearance is at least braking's."""
-    pp, ep = nets
+    pp, ep = demo_nets
     cases = [
         mpc.make_problem([0.0, 0.0, 0.8, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp, ep,
                          max_pedestrians=P),
@@ -174,8 +169,8 @@ def test_recovery_keeps_at_least_the_clearance_of_braking(nets):
         assert np.all(np.isfinite(np.asarray(sol.u)))
 
 
-def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets, trace_count):
-    probs = _problems(nets)[:4]
+def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(demo_nets, trace_count):
+    probs = _problems(demo_nets)[:4]
     batch = mpc.stack_problems(probs)
     sols = mpc.solve_batch(batch, CFG)
     assert np.all(np.isfinite(np.asarray(sols.u)))
@@ -187,18 +182,18 @@ def test_batched_and_vmapped_safe_solves_agree_and_have_no_nan(nets, trace_count
         assert (int(one.status) in keeps) == (int(sols.status[i]) in keeps)
         np.testing.assert_allclose(np.asarray(one.u[:2, 0]), np.asarray(sols.u[i, :2, 0]),
                                    atol=5e-3)
-    empty = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 0.0], np.zeros((0, 8, 2)), *nets,
+    empty = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [5.0, 0.0], np.zeros((0, 8, 2)), *demo_nets,
                              max_pedestrians=P)
     before = trace_count()
     mpc.solve(empty, CFG)
     assert trace_count() == before  # a different crowd size, same program
 
 
-def test_statuses_are_named_and_solved_means_stationary(nets):
+def test_statuses_are_named_and_solved_means_stationary(demo_nets):
     assert mpc.STATUS_NAMES[mpc.STALLED] == "stalled"
     assert mpc.STATUS_NAMES[mpc.RECOVERY] == "recovery"
     assert len(set(mpc.STATUS_NAMES.values())) == len(mpc.STATUS_NAMES)
-    pp, ep = nets
+    pp, ep = demo_nets
     prob = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [0.6, 0.1], np.zeros((0, 8, 2)), pp, ep,
                             max_pedestrians=P)
     sol = mpc.solve(prob, CFG)
@@ -370,14 +365,14 @@ def test_first_contact_anatomy_on_hand_made_trajectories():
     assert out["recovery_steps_median"] == 1.5 and out["status"] == {"recovery": 2}
 
 
-def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(nets):
+def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(demo_nets):
     """With a warm start and no plan that keeps d (a pedestrian standing 0.3 m ahead),
     ``recovery_hysteresis = h`` returns the warm start's plan instead of the best candidate
     while its next step is the best's and its later steps lose at most h more clearance: a
     warm start that takes the recovery's own first step and then walks on into the
     pedestrian is returned with a huge h, and with a tiny h the plan chosen without
     hysteresis is."""
-    pp, ep = nets
+    pp, ep = demo_nets
     v0 = 0.8
     prob = mpc.make_problem([0.0, 0.0, v0, 0.0], [8.0, 0.0], _standing([[0.3, 0.0]]), pp, ep,
                             max_pedestrians=P)
@@ -402,7 +397,7 @@ def test_recovery_hysteresis_follows_the_previous_plan_within_its_margin(nets):
     np.testing.assert_array_equal(np.asarray(tiny.u), np.asarray(plain.u))
 
 
-def test_recovery_brings_a_speed_outside_the_bounds_back(nets):
+def test_recovery_brings_a_speed_outside_the_bounds_back(demo_nets):
     """A least-violating plan may leave the robot up to 0.02 m/s outside the velocity
     bounds (the first step's slack), and a LIP speed beyond what one foot placement can
     recover grows without bound. From such speeds, with no plan that keeps d (a pedestrian
@@ -410,7 +405,7 @@ def test_recovery_brings_a_speed_outside_the_bounds_back(nets):
     step where one step can reach them; from -0.479 m/s, which it cannot, the first step
     takes the most recovering foot placement (closed form computed here) and the speeds
     rise back into the bounds."""
-    pp, ep = nets
+    pp, ep = demo_nets
     lip = CFG.lip
     wt = lip.omega * lip.step_time
     c, k = np.cosh(wt), lip.omega * np.sinh(wt)

@@ -25,14 +25,9 @@ CFG = mpc.MPCConfig()
 
 
 @pytest.fixture(scope="module")
-def nets():
-    return mpc.demo_params()
-
-
-@pytest.fixture(scope="module")
-def problems(nets):
+def problems(demo_nets):
     rng = np.random.default_rng(7)
-    pp, ep = nets
+    pp, ep = demo_nets
     return [mpc.random_problem(rng, pp, ep, n, P, goal=(10.0, 5.0))
             for n in (0, 0, 1, 2, 3, 4, 6, 8)]
 
@@ -48,8 +43,8 @@ def test_rollout_matches_lip():
                                    NLP.rollout(p, x0, u)[1, :2] - x0[:2], atol=1e-6)
 
 
-def test_network_outputs_match_public_predict(nets, problems):
-    pp, ep = nets
+def test_network_outputs_match_public_predict(demo_nets, problems):
+    pp, ep = demo_nets
     prob = problems[-1]
     ctx = NLP.make_context(prob, mpc.MPCConfig(sensing_radius=None))
     dp = jnp.array([0.3, -0.1])
@@ -124,9 +119,9 @@ def test_solutions_feasible_and_lip_consistent(problems):
     assert sum(statuses.count(s) for s in feasible) >= 3, statuses
 
 
-def test_kkt_residual_small_on_easy_problem(nets):
+def test_kkt_residual_small_on_easy_problem(demo_nets):
     """Goal 0.6 m ahead, no pedestrians: the Lagrangian's projected gradient vanishes."""
-    pp, ep = nets
+    pp, ep = demo_nets
     prob = mpc.make_problem([0.0, 0.0, 0.3, 0.0], [0.6, 0.1], np.zeros((0, 8, 2)), pp, ep,
                             max_pedestrians=P)
     sol = mpc.solve(prob, CFG)
@@ -163,8 +158,8 @@ def test_no_recompilation_across_crowd_sizes(problems, trace_count):
     assert trace_count() == before
 
 
-def test_vmap_no_nan_on_edge_cases(nets):
-    pp, ep = nets
+def test_vmap_no_nan_on_edge_cases(demo_nets):
+    pp, ep = demo_nets
     rng = np.random.default_rng(11)
     probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, N_MAX + 1)), P,
                                 goal=rng.uniform(-5, 15, 2), edge_cases=True)
@@ -197,10 +192,10 @@ def test_warm_start_shift(problems):
 
 
 @pytest.mark.slow
-def test_sensitivities_match_finite_differences(nets):
+def test_sensitivities_match_finite_differences(demo_nets):
     """Unrolled forward-mode derivatives of the plan w.r.t. goal, robot state and a
     pedestrian position agree with central differences (same active set)."""
-    pp, ep = nets
+    pp, ep = demo_nets
     hist = np.array([[[2.2 + 0.3 * k, 1.6 - 0.05 * k] for k in range(-7, 1)]])
     prob = mpc.make_problem([0.0, 0.0, 0.4, 0.1], [6.0, 2.0], hist, pp, ep, max_pedestrians=P)
     zero = jax.tree_util.tree_map(jnp.zeros_like, prob)
@@ -215,11 +210,11 @@ def test_sensitivities_match_finite_differences(nets):
         np.testing.assert_allclose(du, fd, atol=0.05 * (1 + float(jnp.max(jnp.abs(fd)))))
 
 
-def test_first_step_velocity_bound_kept_exactly_even_when_infeasible(nets):
+def test_first_step_velocity_bound_kept_exactly_even_when_infeasible(demo_nets):
     """Whatever the status, the applied first step keeps v_1 within the LIP bounds (+ the
     solver's 0.02 m/s slack) for any v_0 in them (checked with zonojax.lip.step), so a
     closed loop cannot run away."""
-    pp, ep = nets
+    pp, ep = demo_nets
     rng = np.random.default_rng(11)
     probs = []
     for v0 in np.linspace(CFG.lip.v_bounds[0], CFG.lip.v_bounds[1], 6):
@@ -235,11 +230,11 @@ def test_first_step_velocity_bound_kept_exactly_even_when_infeasible(nets):
                                                                       float(x1[2]))
 
 
-def test_unavoidable_collision_returns_least_violating_first_step(nets):
+def test_unavoidable_collision_returns_least_violating_first_step(demo_nets):
     """A crowd standing on the robot: no first step is feasible. The solver stops early
     with INFEASIBLE, and its plan's worst pedestrian violation matches the brute-force
     minimum over 2001 first foot placements (the pedestrian rows depend on u_f0 alone)."""
-    pp, ep = nets
+    pp, ep = demo_nets
     rng = np.random.default_rng(5)
     prob = mpc.random_problem(rng, pp, ep, 4, P, goal=(10.0, 5.0))
     p0 = np.asarray(prob.x0[:2])
@@ -307,7 +302,7 @@ def _f64(tree):
 # closed loop's test_esn_mpc_work_queue_step_matches_per_trial_solves); each mode costs two
 # batched compilations (~60 s here).
 @pytest.mark.parametrize("mode", ["two_starts", "warm"])
-def test_work_queue_matches_vmap(nets, mode):
+def test_work_queue_matches_vmap(demo_nets, mode):
     """``solve_batch(lanes=L)`` (lanes refilled as solves stop) gives at least 90 % of the
     problems the lockstep vmap's plan within 1e-8 (float64; batched kernels reassociate
     sums, which can move a hard problem's path), with the same status and iteration count:
@@ -318,7 +313,7 @@ def test_work_queue_matches_vmap(nets, mode):
     on either."""
     p_max = 4
     with jax.enable_x64(True):
-        pp, ep = _f64(nets)
+        pp, ep = _f64(demo_nets)
         rng = np.random.default_rng(21)
         probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, p_max + 1)), p_max,
                                     goal=rng.uniform(-5, 15, 2), dtype=jnp.float64)
@@ -361,8 +356,8 @@ def test_work_queue_matches_vmap(nets, mode):
             assert B._solve_batch_jit._cache_size() == before
 
 
-def test_work_queue_rejects_bad_lanes(nets):
-    pp, ep = nets
+def test_work_queue_rejects_bad_lanes(demo_nets):
+    pp, ep = demo_nets
     prob = mpc.random_problem(np.random.default_rng(3), pp, ep, 2, P, goal=(8.0, 2.0))
     with pytest.raises(ValueError, match="lanes"):
         mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=0)
@@ -370,7 +365,7 @@ def test_work_queue_rejects_bad_lanes(nets):
         mpc.solve_batch(mpc.stack_problems([prob, prob]), CFG, lanes=2.7)  # not 2
 
 
-def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
+def test_feasible_guess_kept_when_the_grid_misses_its_interval(demo_nets):
     """Pedestrians leave a feasible first step only inside a ``u_f0`` interval that the
     grid misses (2 grid values, the interval's ends infeasible; brute force over 401
     values). Started from a guess inside the interval, the solver must not pin ``u_f0`` at
@@ -378,7 +373,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     with zonojax.zonotope. The same with two cold starts, of which only the first lies in
     the interval (the scan shared by the starts must not pin both): alone and in the work
     queue (its own scan code)."""
-    pp, ep = nets
+    pp, ep = demo_nets
     cfg = mpc.MPCConfig(grid_points=2)
     prob = mpc.random_problem(np.random.default_rng(151), pp, ep, 5, P, goal=(10.0, 5.0))
     lo, hi = lip.foot_interval(cfg.lip, prob.x0[2], NLP.V_SLACK)
@@ -413,7 +408,7 @@ def test_feasible_guess_kept_when_the_grid_misses_its_interval(nets):
     np.testing.assert_allclose(sols.u[0], sol2.u, atol=1e-5)
 
 
-def test_polish_never_worse_than_the_first_pass(nets):
+def test_polish_never_worse_than_the_first_pass(demo_nets):
     """``MPCConfig(polish=True)`` against the default (no second pass) on random problems
     with a cap of 6 Newton steps, so that many first passes stop at the cap ``FEASIBLE``:
     where the first pass is not ``FEASIBLE`` the status and the iterations are the same and
@@ -428,7 +423,7 @@ def test_polish_never_worse_than_the_first_pass(nets):
     the same second pass (``_polish_batch``) after a vmapped first pass:
     ``test_polish_recovers_a_first_pass_that_wandered_out_of_its_interval`` covers it, so
     each batched compilation (~45 s here) is done once in the suite."""
-    pp, ep = nets
+    pp, ep = demo_nets
     rng = np.random.default_rng(31)
     probs = [mpc.random_problem(rng, pp, ep, int(rng.integers(0, N_MAX + 1)), P,
                                 goal=rng.uniform(-5, 15, 2)) for _ in range(12)]

@@ -10,7 +10,6 @@ import pytest
 
 from zonojax import mpc
 from zonojax import sensitivity as sens
-from zonojax.models import load_pretrained
 
 # one xdist worker with notebooks 03 and 05 (tests/test_notebooks.py: GROUPS) and
 # test_mpc_implicit.py
@@ -23,11 +22,6 @@ pytestmark = pytest.mark.xdist_group("sensitivity")
 # (the earlier 60 dated from a default of 30) passes every comparison below.
 CFG = mpc.MPCConfig()
 H = 1e-2  # finite-difference step (m, or relative scale for modules)
-
-
-@pytest.fixture(scope="module")
-def problem():
-    return sens.example_problem(load_pretrained("ppn", "univ"), load_pretrained("esn", "univ"))
 
 
 def _flat(p, cfg=CFG):
@@ -49,31 +43,31 @@ def test_finite_difference_helper_on_closed_form():
 
 
 @pytest.mark.slow
-def test_goal_and_pedestrian_derivatives_match_finite_differences(problem):
-    sol = mpc.solve(problem, CFG)
+def test_goal_and_pedestrian_derivatives_match_finite_differences(example_problem):
+    sol = mpc.solve(example_problem, CFG)
     assert int(sol.status) in (0, 1)  # a solved plan: the derivative is that of a KKT point
-    jg = np.asarray(sens.goal_sensitivity(problem, CFG))
+    jg = np.asarray(sens.goal_sensitivity(example_problem, CFG))
     assert jg.shape == (3, 2) and np.all(np.isfinite(jg))
     fd_g = sens.finite_difference(
-        lambda g: _flat(problem.replace(goal=jnp.asarray(g, problem.goal.dtype))),
-        np.asarray(problem.goal), H)
+        lambda g: _flat(example_problem.replace(goal=jnp.asarray(g, example_problem.goal.dtype))),
+        np.asarray(example_problem.goal), H)
     _close(jg, fd_g)
     assert np.abs(jg[:2]).max() > 1e-3  # the goal does move the first step
 
-    jp = np.asarray(sens.pedestrian_sensitivity(problem, CFG))
-    assert jp.shape == (3, problem.ped_history.shape[0], 2)
+    jp = np.asarray(sens.pedestrian_sensitivity(example_problem, CFG))
+    assert jp.shape == (3, example_problem.ped_history.shape[0], 2)
     np.testing.assert_array_equal(jp[:, 3:], 0.0)  # the masked slot has no influence
     fd_p = sens.finite_difference(
-        lambda s: _flat(problem.replace(
-            ped_history=problem.ped_history.at[:3].add(
-                jnp.asarray(s, problem.ped_history.dtype)[:, None, :]))),
+        lambda s: _flat(example_problem.replace(
+            ped_history=example_problem.ped_history.at[:3].add(
+                jnp.asarray(s, example_problem.ped_history.dtype)[:, None, :]))),
         np.zeros((3, 2)), H)
     _close(jp[:, :3], fd_p)
 
 
 @pytest.mark.slow
-def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
-    layers = {f"{n}.{m}": np.asarray(v) for (n, m), v in sens.layer_sensitivity(problem, CFG).items()}
+def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(example_problem):
+    layers = {f"{n}.{m}": np.asarray(v) for (n, m), v in sens.layer_sensitivity(example_problem, CFG).items()}
     # posterior encoders (training only); PPN's E_end also encodes the predicted endpoint
     for unused in ("ppn.E_latent", "esn.E_traj", "esn.E_latent"):
         np.testing.assert_array_equal(layers[unused], 0.0, err_msg=unused)
@@ -83,13 +77,13 @@ def test_layer_sensitivity_zero_for_training_encoders_and_matches_fd(problem):
     net, mod = check.split(".")
 
     def scaled(e):
-        return _flat(sens.scale_module(problem, net, mod, 1 + e))
+        return _flat(sens.scale_module(example_problem, net, mod, 1 + e))
 
     _close(layers[check], (scaled(H) - scaled(-H)) / (2 * H))
 
 
 @pytest.mark.slow
-def test_weight_sensitivity_matches_resolving(problem, trace_count):
+def test_weight_sensitivity_matches_resolving(example_problem, trace_count):
     """d plan / d W1, W2 (forward mode w.r.t. the traced ``MPCProblem.w_pos`` /
     ``w_heading``) against re-solving with the weights moved by +-0.01 (one compiled solver
     for every weight), in float64 with tight solver tolerances (float32 re-solves
@@ -101,7 +95,7 @@ def test_weight_sensitivity_matches_resolving(problem, trace_count):
     it, the test does not use it.)"""
     cfg = mpc.MPCConfig(tol_opt=1e-9, tol_feas=1e-9, max_iter=80, inner_iter=20)
     with jax.enable_x64(True):
-        q = sens.as_float64(problem)
+        q = sens.as_float64(example_problem)
         assert (float(q.w_pos), float(q.w_heading)) == (3.0, 1.0)  # the paper's W1, W2
         w = sens.weight_sensitivity(q, cfg)
         assert set(w) == {"W1", "W2"}
@@ -127,17 +121,17 @@ def test_weight_sensitivity_matches_resolving(problem, trace_count):
 
 
 @pytest.mark.slow
-def test_heatmap_values_equal_direct_solves(problem):
+def test_heatmap_values_equal_direct_solves(example_problem):
     # a 5 x 5 grid, as notebook 05's small settings: one compilation for both
     xs, ys = np.linspace(1.5, 3.5, 5), np.linspace(3.5, 6.5, 5)
-    hm = sens.heatmap(problem, CFG, 0, xs, ys)
+    hm = sens.heatmap(example_problem, CFG, 0, xs, ys)
     for key in ("u_f", "u_dtheta", "clearance", "grad_norm", "status"):
         assert hm[key].shape == (5, 5)
     assert np.all(np.isfinite(hm["u_f"])) and np.all(np.isfinite(hm["grad_norm"]))
     for i, j in [(0, 0), (2, 4), (4, 1)]:  # (row = y, column = x)
-        hist = problem.ped_history.at[0].set(
-            jnp.broadcast_to(jnp.array([xs[j], ys[i]], problem.ped_history.dtype), (8, 2)))
-        want = _flat(problem.replace(ped_history=hist))
+        hist = example_problem.ped_history.at[0].set(
+            jnp.broadcast_to(jnp.array([xs[j], ys[i]], example_problem.ped_history.dtype), (8, 2)))
+        want = _flat(example_problem.replace(ped_history=hist))
         np.testing.assert_allclose([hm["u_f"][i, j], hm["u_dtheta"][i, j],
                                     hm["clearance"][i, j]], want, atol=1e-4)
 
@@ -150,20 +144,20 @@ def test_heatmap_values_equal_direct_solves(problem):
     ({"ys": [[5.0]]}, ValueError, r"heatmap: ys must be a non-empty 1-D"),
     ({"velocity": (1.0, 2.0, 3.0)}, ValueError, r"heatmap: velocity must have shape \(2,\)"),
 ])
-def test_heatmap_arguments_checked(problem, kwargs, err, match):
+def test_heatmap_arguments_checked(example_problem, kwargs, err, match):
     args = {"index": 0, "xs": [1.0], "ys": [5.0], **kwargs}
     with pytest.raises(err, match=match):
-        sens.heatmap(problem, CFG, args.pop("index"), args.pop("xs"), args.pop("ys"), **args)
+        sens.heatmap(example_problem, CFG, args.pop("index"), args.pop("xs"), args.pop("ys"), **args)
 
 
-def test_scale_module_and_finite_difference_arguments_checked(problem):
+def test_scale_module_and_finite_difference_arguments_checked(example_problem):
     with pytest.raises(ValueError, match=r"scale_module: net must be one of \('ppn', 'esn'\)"):
-        sens.scale_module(problem, "foo", "D_latent", 2.0)
+        sens.scale_module(example_problem, "foo", "D_latent", 2.0)
     with pytest.raises(ValueError, match=r"esn has no module 'D_latnt'; .*'D_latent'"):
-        sens.scale_module(problem, "esn", "D_latnt", 2.0)
-    q = sens.scale_module(problem, "esn", "D_latent", 2.0)
+        sens.scale_module(example_problem, "esn", "D_latnt", 2.0)
+    q = sens.scale_module(example_problem, "esn", "D_latent", 2.0)
     np.testing.assert_allclose(q.esn_params["params"]["D_latent"]["dense_0"]["bias"],
-                               2.0 * problem.esn_params["params"]["D_latent"]["dense_0"]["bias"])
+                               2.0 * example_problem.esn_params["params"]["D_latent"]["dense_0"]["bias"])
     for h in (0.0, -1e-3, float("nan")):
         with pytest.raises(ValueError, match="finite_difference: h must be a finite number > 0"):
             sens.finite_difference(lambda x: x, np.zeros(2), h)

@@ -18,7 +18,6 @@ import pytest
 from zonojax import data, learn, mpc
 from zonojax.cli import main
 from zonojax.learn import _workflow as W
-from zonojax.models import load_pretrained
 from zonojax.mpc import _implicit as I
 
 DATA = os.environ.get("ZONOJAX_DATA",
@@ -37,6 +36,15 @@ def _f64(tree):
     return jax.tree_util.tree_map(
         lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(a.dtype, jnp.floating) else a,
         tree)
+
+
+# the three gradient tests share one program: both networks and the cost weights
+WRT = ("esn", "ppn", "cost")
+
+
+def _nets64(univ_nets):
+    """The UNIV networks and the paper's cost weights in float64 (call under enable_x64)."""
+    return {**_f64(univ_nets), "cost": learn.cost_params(jnp.float64)}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -60,11 +68,6 @@ def small(val_set):
     s = val_set.samples.take(learn.val_subset(len(val_set.samples), 40)[[7, 15, 24, 30]])
     n = CFG64.horizon
     return s.replace(target=s.target[:, :n], ped_future=s.ped_future[:, :, :n])
-
-
-@pytest.fixture(scope="module")
-def nets():
-    return {"ppn": load_pretrained("ppn", "univ"), "esn": load_pretrained("esn", "univ")}
 
 
 def _blocked(samples: learn.PlannerSamples, i: int) -> learn.PlannerSamples:
@@ -143,21 +146,21 @@ def test_equilibrated_solve_keeps_zero_columns_finite():
 
 
 @pytest.mark.slow
-def test_loss_gradient_matches_central_differences(small, nets):
-    """The batched gradient w.r.t. ESN (and PPN) along random parameter directions against
-    central differences of the loss with re-solved plans (float64; ``h`` small enough that
-    no sample changes its active set or status)."""
+def test_loss_gradient_matches_central_differences(small, univ_nets):
+    """The batched gradient w.r.t. ESN, PPN and the cost weights along random directions
+    against central differences of the loss with re-solved plans (float64; ``h`` small
+    enough that no sample changes its active set or status)."""
     with jax.enable_x64(True):
-        n64 = _f64(nets)
+        n64 = _nets64(univ_nets)
         batch = learn.as_batch(small, jnp.float64)
-        (loss, aux), grad = learn.planner_loss_and_grad(n64, batch, CFG64, LC, ("esn", "ppn"))
+        (loss, aux), grad = learn.planner_loss_and_grad(n64, batch, CFG64, LC, WRT)
         valid = np.asarray(aux.valid)
         assert valid.sum() >= 2
         for leaf in jax.tree_util.tree_leaves(grad):
             assert np.all(np.isfinite(np.asarray(leaf)))
         keys = iter(jax.random.split(jax.random.PRNGKey(3), 200))
         checked = 0
-        for which in (("esn",), ("esn",), ("ppn",)):
+        for which in (("esn",), ("esn",), ("ppn",), ("cost",)):
             direction = {}
             for k in n64:
                 leaves, tdef = jax.tree_util.tree_flatten(n64[k])
@@ -167,34 +170,37 @@ def test_loss_gradient_matches_central_differences(small, nets):
             along = sum(float(jnp.vdot(g, d)) for k in grad
                         for g, d in zip(jax.tree_util.tree_leaves(grad[k]),
                                         jax.tree_util.tree_leaves(direction[k])))
-            h = 1e-5  # larger steps change some samples' active sets
+            # larger steps along the networks change some samples' active sets; along the
+            # cost weights (order 1, a small slope) 1e-5 is in the solver's noise
+            h = 1e-3 if which == ("cost",) else 1e-5
 
             def at(eps, direction=direction):
                 moved = jax.tree_util.tree_map(lambda x, t: x + eps * t, n64, direction)
-                (lv, ax), _ = learn.planner_loss_and_grad(moved, batch, CFG64, LC,
-                                                          ("esn", "ppn"))
+                (lv, ax), _ = learn.planner_loss_and_grad(moved, batch, CFG64, LC, WRT)
                 np.testing.assert_array_equal(np.asarray(ax.valid), valid)
                 return float(lv)
 
             fd = (at(h) - at(-h)) / (2 * h)
             np.testing.assert_allclose(along, fd, rtol=1e-3, atol=1e-6)
             checked += abs(fd) > 1e-3
-        assert checked >= 2  # the directions do move the loss
+            if which == ("cost",):  # the weights reach the problems (sample_problems)
+                assert abs(fd) > 1e-3
+        assert checked >= 3  # the directions do move the loss
         # the batch loss is the mean of the unmasked samples' terms (a recount)
         per = np.asarray(aux.ade) + LC.clearance_weight * np.asarray(aux.hinge)
         np.testing.assert_allclose(float(loss), per[valid].mean(), rtol=1e-12)
 
 
 @pytest.mark.slow
-def test_infeasible_samples_are_masked_counted_and_give_finite_gradients(small, nets):
+def test_infeasible_samples_are_masked_counted_and_give_finite_gradients(small, univ_nets):
     """A sample with the crowd on the robot ends INFEASIBLE: it is left out of the mean and
     counted (recounted from the statuses of plain ``mpc.solve``), every gradient entry is
     finite; a batch of such samples only has loss 0 and a gradient of exact zeros."""
     with jax.enable_x64(True):
-        n64 = _f64(nets)
+        n64 = _nets64(univ_nets)
         blocked = _blocked(small, 1)
         batch = learn.as_batch(blocked, jnp.float64)
-        (loss, aux), grad = learn.planner_loss_and_grad(n64, batch, CFG64, LC, ("esn", "ppn"))
+        (loss, aux), grad = learn.planner_loss_and_grad(n64, batch, CFG64, LC, WRT)
         status = np.array([int(mpc.solve(learn.sample_problems(n64, jax.tree_util.tree_map(
             lambda a, i=i: a[i], batch)), CFG64).status) for i in range(B)])
         np.testing.assert_array_equal(np.asarray(aux.status), status)
@@ -211,37 +217,42 @@ def test_infeasible_samples_are_masked_counted_and_give_finite_gradients(small, 
         for i in range(B):
             allb = _blocked(allb, i)
         (l0, a0), g0 = learn.planner_loss_and_grad(n64, learn.as_batch(allb, jnp.float64),
-                                                   CFG64, LC, ("esn", "ppn"))
+                                                   CFG64, LC, WRT)
         assert int(a0.n_masked) == B and float(l0) == 0.0
         for leaf in jax.tree_util.tree_leaves(g0):
             np.testing.assert_array_equal(np.asarray(leaf), 0.0)
 
 
 @pytest.mark.slow
-def test_a_few_adam_steps_lower_the_loss_on_a_fixed_batch(small, nets):
+def test_a_few_adam_steps_lower_the_loss_on_a_fixed_batch(small, univ_nets):
     """Five Adam steps on one fixed batch (the batch is the whole training set) lower its
-    loss, re-evaluated independently before and after; the run is deterministic."""
+    loss, re-evaluated independently before and after; the run is deterministic; the cost
+    weights move and stay non-negative."""
     with jax.enable_x64(True):
-        n64 = _f64(nets)
+        n64 = _nets64(univ_nets)
         cfg = learn.PlannerTrainConfig(steps=5, batch_size=B, lr=3e-4, seed=0, train_ppn=True,
-                                       loss=LC)
+                                       train_cost=True, loss=LC)
+        assert cfg.wrt == WRT
         res = learn.train_planner(small, n64, CFG64, cfg, log=None)
         again = learn.train_planner(small, n64, CFG64, cfg, log=None)
         np.testing.assert_array_equal(res.losses, again.losses)
 
         def loss_of(nn):
             (lv, _), _ = learn.planner_loss_and_grad(nn, learn.as_batch(small, jnp.float64),
-                                                     CFG64, LC, ("esn", "ppn"))
+                                                     CFG64, LC, WRT)
             return float(lv)
 
         before, after = loss_of(n64), loss_of(res.nets)
         assert res.losses.shape == (5,) and np.all(np.isfinite(res.losses))
         np.testing.assert_allclose(res.losses[0], before, rtol=1e-9)  # step 1 saw this batch
         assert after < before - 1e-3
+        moved = {k: float(res.nets["cost"][k]) - float(n64["cost"][k]) for k in n64["cost"]}
+        assert any(abs(v) > 1e-5 for v in moved.values()), moved
+        assert float(res.nets["cost"]["w_pos"]) >= 0 and float(res.nets["cost"]["w_heading"]) >= 0
         assert res.seconds_per_step > 0 and res.train_seconds > 0
 
 
-def test_heldout_scene_never_in_training(tmp_path, monkeypatch, nets):
+def test_heldout_scene_never_in_training(tmp_path, monkeypatch, univ_nets):
     """The job reads only the other scenes: the card's training and validation file hashes
     are disjoint from the held-out test files' (hashed here independently), the samples the
     trainer receives index only those files, and a held-out file smuggled into the training
@@ -303,3 +314,9 @@ def test_cli_errors(tmp_path, capsys):
         learn.planner_config("fast")
     with pytest.raises(ValueError, match="wrt must name"):
         learn.planner_loss_and_grad({}, None, CFG64, LC, ("sgan",))
+    with pytest.raises(ValueError, match="no 'cost' entry"):
+        learn.planner_loss_and_grad({}, None, CFG64, LC, ("cost",))
+    with pytest.raises(TypeError, match="unknown cost weight"):
+        learn.cost_params(w_goal=1.0)
+    with pytest.raises(ValueError, match="w_pos must be a finite number >= 0"):
+        learn.cost_params(w_pos=-1.0)

@@ -29,6 +29,8 @@ def register(sub) -> None:
                    help="ESN-MPC's pedestrian rows: the paper's (ESN (+) PPN zonotopes) or "
                         "Definition 1's safety distance from PPN's zonotopes")
     p.add_argument("--train-ppn", action="store_true", help="train PPN too")
+    p.add_argument("--train-cost", action="store_true",
+                   help="train the cost weights W1, W2, v_terminal too (recorded in the card)")
     p.add_argument("--clearance-weight", type=float, default=1.0,
                    help="weight of the clearance hinge (real neighbours closer than d)")
     p.add_argument("--out", default=None,
@@ -58,16 +60,20 @@ def run(args) -> int:
                f"--planner {args.planner} "
                f"--clearance-weight {args.clearance_weight}"
                + (" --train-ppn" if args.train_ppn else "")
+               + (" --train-cost" if args.train_cost else "")
                + ("" if args.out is None else f" --out {shlex.quote(str(args.out))}"))
     limit_openblas_threads(args.blas_threads)
     _, card, paths = train_esn_mpc(
         args.holdout, args.data_dir, seed=args.seed, steps=args.steps, batch_size=args.batch,
         lr=args.lr, val_size=args.val_size, val_every=args.val_every, planner=args.planner,
-        train_ppn=args.train_ppn, clearance_weight=args.clearance_weight,
+        train_ppn=args.train_ppn, train_cost=args.train_cost,
+        clearance_weight=args.clearance_weight,
         out=DEFAULT_OUT if args.out is None else args.out, command=command)
     if card["val_loss_start"] is not None:
         print(f"validation loss {card['val_loss_start']:.4f} -> {card['val_loss']:.4f} m, "
               f"ADE {card['val_ade_start']:.4f} -> {card['val_ade']:.4f} m")
+    if card.get("cost_weights"):
+        print("cost weights " + ", ".join(f"{k} {v:.4g}" for k, v in card["cost_weights"].items()))
     print(f"wrote {', '.join(str(p) for p in paths)} (+ .json); {card['seconds_per_step']} s "
           f"per step (median {card['median_step_seconds']} s), compile "
           f"{card['compile_seconds']} s")

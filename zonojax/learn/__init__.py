@@ -3,15 +3,17 @@
 Samples put the robot in a real person's place in ETH/UCY windows
 (:func:`planner_samples`, :func:`load_planner_samples`); :func:`planner_loss` compares the
 ESN-MPC plan with the person's real next steps (Definition 2) plus a clearance hinge, and
-is differentiated through :func:`zonojax.mpc.solve_implicit`; :func:`train_planner` runs
+is differentiated (w.r.t. ESN, PPN and the cost weights, :func:`cost_params`) through :func:`zonojax.mpc.solve_implicit`; :func:`train_planner` runs
 Adam on it. See docs/learning.md.
 """
 
 from zonojax.learn._loss import (
+    TRAINABLE,
     LossAux,
     LossConfig,
     PlannerBatch,
     as_batch,
+    cost_params,
     count_statuses,
     planner_loss,
     planner_loss_and_grad,
@@ -43,6 +45,7 @@ from zonojax.learn._workflow import (
 __all__ = [
     "DEFAULT_OUT",
     "PLANNERS",
+    "TRAINABLE",
     "LossAux",
     "LossConfig",
     "PlannerBatch",
@@ -52,6 +55,7 @@ __all__ = [
     "SampleSet",
     "as_batch",
     "check_holdout_excluded",
+    "cost_params",
     "count_statuses",
     "evaluate_planner",
     "limit_openblas_threads",

@@ -11,8 +11,9 @@ step ``q``::
     loss  = ade + clearance_weight * hinge
 
 The plan is ``zonojax.mpc.solve_implicit``'s, so ``jax.grad`` of the loss reaches every
-float leaf of the network parameters held in the problem (ESN's, and PPN's when asked)
-through the implicit function theorem at the plan's KKT point. Samples whose solve ends
+float leaf of the network parameters held in the problem (ESN's, and PPN's when asked) and
+the cost weights (``nets["cost"]``, :func:`cost_params`: ``W1``, ``W2``, ``v_terminal``,
+traced problem data) through the implicit function theorem at the plan's KKT point. Samples whose solve ends
 ``INFEASIBLE``, ``BRAKE`` or ``RECOVERY`` have no solution map to differentiate: they are
 left out of the batch mean (weight 0) and counted; their gradient is exactly zero, never
 NaN. The batch loss is the mean over the remaining samples (0 if none remain).
@@ -34,13 +35,15 @@ from zonojax import mpc
 from zonojax.learn._samples import PlannerSamples
 from zonojax.models import LATENT_DIM
 
-__all__ = ["LossAux", "LossConfig", "PlannerBatch", "as_batch", "count_statuses",
-           "planner_loss", "planner_loss_and_grad", "sample_problems"]
+__all__ = ["TRAINABLE", "LossAux", "LossConfig", "PlannerBatch", "as_batch", "cost_params",
+           "count_statuses", "planner_loss", "planner_loss_and_grad", "sample_problems"]
 
 _KKT_STATUSES = (mpc.SOLVED, mpc.FEASIBLE, mpc.STALLED)
 # the default planner of the loss functions: ESN-MPC with the paper's pedestrian rows
 DEFAULT_MPC = mpc.MPCConfig()
 _NORM_EPS = 1e-12  # m^2 under the square root: a finite gradient at zero distance
+# what planner_loss_and_grad can differentiate: the two networks and the cost weights
+TRAINABLE = ("esn", "ppn", "cost")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,16 +105,30 @@ def as_batch(samples: PlannerSamples, dtype=None) -> PlannerBatch:
                         f(samples.ped_future))
 
 
+def cost_params(dtype=None, **values) -> dict:
+    """The cost weights as a trainable tree for ``nets["cost"]``: ``{"w_pos", "w_heading",
+    "v_terminal"}``, scalar arrays of ``dtype`` (default JAX's float) holding ``W1``
+    (1/m^2), ``W2`` (1/rad^2) and the terminal speed target (m/s); the paper's values
+    (``zonojax.mpc.COST_WEIGHTS``) unless given by keyword."""
+    bad = sorted(set(values) - set(mpc.COST_WEIGHTS))
+    if bad:
+        raise TypeError(f"learn.cost_params: unknown cost weight(s) {bad}; expected "
+                        f"{sorted(mpc.COST_WEIGHTS)}")
+    return mpc.cost_weights((), dtype, **{**mpc.COST_WEIGHTS, **values})
+
+
 def sample_problems(nets: dict, batch: PlannerBatch) -> mpc.MPCProblem:
     """The ESN-MPC problems of a batch (or of one sample): ``nets = {"ppn": ..., "esn":
-    ...}`` parameter trees, prior-mean latents (zeros), the paper's cost weights
+    ...}`` parameter trees, prior-mean latents (zeros), and the cost weights of
+    ``nets["cost"]`` (:func:`cost_params`) where present, else the paper's
     (``zonojax.mpc.COST_WEIGHTS``)."""
     hist = batch.ped_history
     lead = hist.shape[:-3]
     dt = hist.dtype
+    weights = mpc.cost_weights(lead, dt, **nets.get("cost", {}))
     return mpc.MPCProblem(batch.x0, batch.goal, hist, batch.ped_mask, nets["ppn"], nets["esn"],
                           jnp.zeros(lead + hist.shape[-3:-2] + (LATENT_DIM,), dt),
-                          jnp.zeros(lead + (LATENT_DIM,), dt), **mpc.cost_weights(lead, dt))
+                          jnp.zeros(lead + (LATENT_DIM,), dt), **weights)
 
 
 def _safe_norm(v):
@@ -169,13 +186,17 @@ def planner_loss(nets: dict, batch: PlannerBatch, config: mpc.MPCConfig = DEFAUL
 def planner_loss_and_grad(nets: dict, batch: PlannerBatch,
                           config: mpc.MPCConfig = DEFAULT_MPC,
                           loss_config: LossConfig | None = None, wrt: tuple = ("esn",)):
-    """``((loss, aux), grads)``: :func:`planner_loss` and its gradient w.r.t. the networks
-    named in ``wrt`` (a tuple of ``"esn"``/``"ppn"``; ``grads`` a dict with those keys,
-    shaped like their parameter trees), jitted."""
-    bad = [w for w in wrt if w not in ("esn", "ppn")]
+    """``((loss, aux), grads)``: :func:`planner_loss` and its gradient w.r.t. the entries
+    of ``nets`` named in ``wrt`` (a tuple of ``"esn"``, ``"ppn"``, ``"cost"``; ``grads`` a
+    dict with those keys, shaped like ``nets[key]``; ``"cost"`` needs ``nets["cost"]``,
+    :func:`cost_params`), jitted."""
+    bad = [w for w in wrt if w not in TRAINABLE]
     if bad or not wrt:
-        raise ValueError(f"learn.planner_loss_and_grad: wrt must name 'esn' and/or 'ppn', "
+        raise ValueError(f"learn.planner_loss_and_grad: wrt must name some of {TRAINABLE}, "
                          f"got {wrt!r}")
+    if "cost" in wrt and "cost" not in nets:
+        raise ValueError("learn.planner_loss_and_grad: wrt names 'cost' but nets has no "
+                         "'cost' entry; add nets['cost'] = learn.cost_params()")
     trained = {w: nets[w] for w in wrt}
     frozen = {k: v for k, v in nets.items() if k not in wrt}
 

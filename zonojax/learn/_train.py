@@ -21,7 +21,13 @@ import optax
 
 from zonojax import mpc
 from zonojax._checks import finite_real, static_bool, static_int
-from zonojax.learn._loss import LossConfig, as_batch, count_statuses, planner_loss_and_grad
+from zonojax.learn._loss import (
+    LossConfig,
+    as_batch,
+    cost_params,
+    count_statuses,
+    planner_loss_and_grad,
+)
 from zonojax.learn._samples import PlannerSamples
 
 __all__ = ["PlannerTrainConfig", "PlannerTrainResult", "evaluate_planner", "train_planner"]
@@ -34,6 +40,9 @@ class PlannerTrainConfig:
     steps: optimiser steps (>= 0). batch_size: samples per step (>= 1).
     lr: Adam learning rate (> 0). clip: global gradient-norm clip (> 0).
     seed: batch order. train_ppn: also train PPN (ESN always).
+    train_cost: also train the cost weights ``W1``, ``W2``, ``v_terminal`` (``nets["cost"]``,
+    :func:`cost_params`, the paper's values where ``nets`` has none; the weights are
+    kept ``>= 0`` after every update).
     val_every: validate every this many steps (0: only before and after).
     loss: :class:`LossConfig`.
     """
@@ -44,6 +53,7 @@ class PlannerTrainConfig:
     clip: float = 1.0
     seed: int = 0
     train_ppn: bool = False
+    train_cost: bool = False
     val_every: int = 0
     loss: LossConfig = dataclasses.field(default_factory=LossConfig)
 
@@ -58,12 +68,14 @@ class PlannerTrainConfig:
             if v <= 0:
                 raise ValueError(f"{own}: {name} must be > 0, got {v!r}")
         static_bool(own, "train_ppn", self.train_ppn)
+        static_bool(own, "train_cost", self.train_cost)
         if not isinstance(self.loss, LossConfig):
             raise TypeError(f"{own}: loss must be a LossConfig, got {type(self.loss).__name__}")
 
     @property
     def wrt(self) -> tuple:
-        return ("esn", "ppn") if self.train_ppn else ("esn",)
+        return ("esn",) + (("ppn",) if self.train_ppn else ()) + (
+            ("cost",) if self.train_cost else ())
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -72,7 +84,7 @@ class PlannerTrainConfig:
 
 
 class PlannerTrainResult(NamedTuple):
-    """nets: ``{"ppn", "esn"}`` after training; losses: ``(steps,)`` training batch losses
+    """nets: ``{"ppn", "esn"}`` (and ``"cost"`` with ``train_cost``) after training; losses: ``(steps,)`` training batch losses
     (m); masked: ``(steps,)`` samples per batch left out (INFEASIBLE/BRAKE/RECOVERY);
     grad_norms: ``(steps,)`` global norm of the gradient before clipping; validation: list
     of ``{"step", "loss", "ade", "ade_all", "n_valid", "n", "statuses"}``; compile_seconds
@@ -150,7 +162,8 @@ def train_planner(train: PlannerSamples, nets: dict, mpc_config: mpc.MPCConfig,
     Args:
       train: training samples (:func:`planner_samples`); val: validation samples or
         ``None``.
-      nets: ``{"ppn": params, "esn": params}``, the starting point (not modified).
+      nets: ``{"ppn": params, "esn": params}`` (optionally ``"cost"``:
+        :func:`cost_params`), the starting point (not modified).
       mpc_config: the planner (its ``horizon`` = the samples' ``N``).
       config: :class:`PlannerTrainConfig` (default ``PlannerTrainConfig()``).
       log: a ``print``-like callable for progress lines, or ``None``.
@@ -167,13 +180,20 @@ def train_planner(train: PlannerSamples, nets: dict, mpc_config: mpc.MPCConfig,
     lc = config.loss
     opt = optax.chain(optax.clip_by_global_norm(config.clip), optax.adam(config.lr))
     nets = dict(nets)
+    if config.train_cost and "cost" not in nets:
+        nets["cost"] = cost_params()
     trained = {k: nets[k] for k in wrt}
     opt_state = opt.init(trained)
 
     @jax.jit
     def update(trained, opt_state, grads):
         upd, opt_state = opt.update(grads, opt_state, trained)
-        return optax.apply_updates(trained, upd), opt_state, optax.tree.norm(grads)
+        new = optax.apply_updates(trained, upd)
+        if "cost" in new:  # a negative weight would reward distance from the goal
+            c = new["cost"]
+            new["cost"] = {**c, "w_pos": jnp.maximum(c["w_pos"], 0.0),
+                           "w_heading": jnp.maximum(c["w_heading"], 0.0)}
+        return new, opt_state, optax.tree.norm(grads)
 
     def validate(step):
         if val is None or len(val) == 0:

@@ -25,6 +25,9 @@ DEFAULT_OUT = Path("runs") / "esn-mpc"  # relative to the working directory
 PLANNERS = ("paper", "safety")
 
 
+_TRAINED_NAMES = {"esn": "ESN", "ppn": "PPN", "cost": "the cost weights"}
+
+
 def planner_config(planner: str, safety_distance: float = 0.5) -> mpc.MPCConfig:
     """The ESN-MPC the networks are trained through: ``"paper"`` (the paper's rows: each
     pedestrian's centre outside ``Z_ego (+) Z_ped``, so ESN's zonotopes shape both the
@@ -64,6 +67,7 @@ def check_holdout_excluded(sets: list[SampleSet], test_files: dict[str, str]) ->
 def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 100,
                   batch_size: int = 16, lr: float = 1e-3, val_size: int = 64,
                   val_every: int = 0, planner: str = "paper", train_ppn: bool = False,
+                  train_cost: bool = False,
                   clearance_weight: float = 1.0, safety_distance: float = 0.5,
                   max_pedestrians: int = 10, out=DEFAULT_OUT, weights_root=None,
                   command: str | None = None, log=print, save: bool = True):
@@ -73,7 +77,8 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
     ``<data>/<holdout>/train/`` (the other scenes: checked against the hashes and names of
     ``<data>/<holdout>/test/``), validates on ``val_size`` evenly spaced samples of
     ``<data>/<holdout>/val/``, and writes ``<out>/esn/<holdout>.msgpack`` + ``.json`` (the
-    card; ``<out>/ppn/...`` too with ``train_ppn``), loadable with
+    card; ``<out>/ppn/...`` too with ``train_ppn``; with ``train_cost`` the cost weights are
+    trained too and recorded in the card's ``cost_weights``), loadable with
     ``zonojax.models.load_pretrained(..., root=out)``. ``weights_root``: start from weights
     there instead of the shipped ones. Returns ``(result, card, paths)``.
     """
@@ -81,7 +86,8 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
         raise ValueError(f"unknown holdout {holdout!r}; expected one of {HOLDOUTS}")
     mpc_config = planner_config(planner, safety_distance)
     config = PlannerTrainConfig(steps=steps, batch_size=batch_size, lr=lr, seed=seed,
-                                train_ppn=train_ppn, val_every=val_every,
+                                train_ppn=train_ppn, train_cost=train_cost,
+                                val_every=val_every,
                                 loss=LossConfig(safety_distance, clearance_weight))
     t_start = time.perf_counter()
     nets = {"ppn": load_pretrained("ppn", holdout, weights_root),
@@ -101,7 +107,7 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
     if log:
         log(f"esn-mpc holdout {holdout}: {len(tr.samples)} training samples from "
             f"{', '.join(tr.scene_names)}; validation on {len(val)} of {len(va.samples)}; "
-            f"planner {planner}, training {'ESN + PPN' if train_ppn else 'ESN'} "
+            f"planner {planner}, training {' + '.join(_TRAINED_NAMES[w] for w in config.wrt)} "
             f"({time.perf_counter() - t_start:.1f} s to prepare)")
     res: PlannerTrainResult = train_planner(tr.samples, nets, mpc_config, config, val, log=log)
     v0, v1 = (res.validation[0], res.validation[-1]) if res.validation else (None, None)
@@ -128,6 +134,8 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
         "masked_per_step": [int(x) for x in res.masked],
         "grad_norms": [float(f"{x:.4g}") for x in res.grad_norms],
         "validation": res.validation,
+        "cost_weights": ({k: float(v) for k, v in res.nets["cost"].items()}
+                         if "cost" in res.nets else None),
         "val_loss_start": None if v0 is None else v0["loss"],
         "val_loss": None if v1 is None else v1["loss"],
         "val_ade_start": None if v0 is None else v0["ade"],
@@ -148,6 +156,7 @@ def train_esn_mpc(holdout: str, data_dir=None, *, seed: int = 0, steps: int = 10
         if root.resolve() == WEIGHTS_DIR.resolve() and log:
             log(f"writing into the package's weights ({WEIGHTS_DIR}): the shipped "
                 f"{'ESN and PPN' if train_ppn else 'ESN'} of {holdout} are replaced")
-        for net in config.wrt:
-            paths.append(save_weights(net, holdout, res.nets[net], card, root))
+        for net in ("esn", "ppn"):
+            if net in config.wrt:
+                paths.append(save_weights(net, holdout, res.nets[net], card, root))
     return res, card, paths

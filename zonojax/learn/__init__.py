@@ -3,8 +3,9 @@
 Samples put the robot in a real person's place in ETH/UCY windows
 (:func:`planner_samples`, :func:`load_planner_samples`); :func:`planner_loss` compares the
 ESN-MPC plan with the person's real next steps (Definition 2) plus a clearance hinge, and
-is differentiated (w.r.t. ESN, PPN and the cost weights, :func:`cost_params`) through :func:`zonojax.mpc.solve_implicit`; :func:`train_planner` runs
-Adam on it. See docs/learning.md.
+is differentiated (w.r.t. ESN, PPN and the cost weights, :func:`cost_params`) through
+:func:`zonojax.mpc.solve_implicit`; :func:`train_planner` runs Adam on it. See
+docs/learning.md.
 """
 
 from zonojax.learn._loss import (

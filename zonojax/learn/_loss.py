@@ -16,7 +16,8 @@ the cost weights (``nets["cost"]``, :func:`cost_params`: ``W1``, ``W2``, ``v_ter
 traced problem data) through the implicit function theorem at the plan's KKT point.
 Samples whose solve ends ``INFEASIBLE``, ``BRAKE`` or ``RECOVERY`` have no solution map to
 differentiate: they are left out of the batch mean (weight 0) and counted; their gradient
-is exactly zero, never NaN. The batch loss is the mean over the remaining samples (0 if none remain).
+is exactly zero, never NaN. The batch loss is the mean over the remaining samples (0 if
+none remain).
 """
 
 from __future__ import annotations

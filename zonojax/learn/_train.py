@@ -84,14 +84,14 @@ class PlannerTrainConfig:
 
 
 class PlannerTrainResult(NamedTuple):
-    """nets: ``{"ppn", "esn"}`` (and ``"cost"`` with ``train_cost``) after training;
-    losses: ``(steps,)`` training batch losses (m); masked: ``(steps,)`` samples per batch
-    left out (INFEASIBLE/BRAKE/RECOVERY); grad_norms: ``(steps,)`` global norm of the
-    gradient before clipping; validation: list of ``{"step", "loss", "ade", "ade_all",
-    "n_valid", "n", "statuses"}``; compile_seconds (the first call of the loss-and-gradient program minus one step's mean time),
-    train_seconds (the steps, validation and that first call excluded; the first step
-    also compiles the small Adam update), seconds_per_step (their mean), step_seconds
-    ``(steps,)`` each step's time."""
+    """nets: ``{"ppn", "esn"}`` (and ``"cost"`` with ``train_cost``) after training; losses:
+    ``(steps,)`` training batch losses (m); masked: ``(steps,)`` samples per batch left out
+    (INFEASIBLE/BRAKE/RECOVERY); grad_norms: ``(steps,)`` global norm of the gradient before
+    clipping; validation: list of ``{"step", "loss", "ade", "ade_all", "n_valid", "n",
+    "statuses"}``; compile_seconds (the first call of the loss-and-gradient program minus
+    one step's mean time), train_seconds (the steps, validation and that first call
+    excluded; the first step also compiles the small Adam update), seconds_per_step (their
+    mean), step_seconds ``(steps,)`` each step's time."""
 
     nets: dict
     losses: np.ndarray

@@ -193,10 +193,10 @@ def test_replay_uses_each_scenes_holdout_per_weight_set(tmp_path, monkeypatch):
         return robot
 
     monkeypatch.setattr(N, "make_planner", fake)
-    js = tmp_path / "replay.json"
+    js, nz = tmp_path / "replay.json", tmp_path / "replay.npz"
     assert main(["navigate", "--replay", "zara1", "eth", "--replay-limit", "1", "--planners",
                  "esn_mpc", "--weights", "pretrained", "finetuned", "--json", str(js),
-                 "--quiet"]) == 0
+                 "--npz", str(nz), "--quiet"]) == 0
     assert calls == [("esn_mpc", "zara1", "pretrained"), ("esn_mpc", "zara1", "finetuned"),
                      ("esn_mpc", "eth", "pretrained"), ("esn_mpc", "eth", "finetuned")]
     out = json.loads(js.read_text())
@@ -211,6 +211,15 @@ def test_replay_uses_each_scenes_holdout_per_weight_set(tmp_path, monkeypatch):
     assert str(root / "esn" / "eth.msgpack") in out["replay"][3]["skipped"]
     assert out["weights"] == ["pretrained", "finetuned"]
     assert out["planners"] == ["esn_mpc", "esn_mpc+finetuned"]
+    # --npz in replay: every run that ran, per scene file, with its per-trial replay errors
+    with np.load(nz) as arrays:
+        tags = sorted({k.split("_traj_")[0] for k in arrays if "_traj_" in k})
+        assert tags == ["eth_biwi_eth_esn_mpc", "zara1_crowds_zara01_esn_mpc",
+                        "zara1_crowds_zara01_esn_mpc+finetuned"]
+        for tag, row in zip(tags, [out["replay"][2], out["replay"][0], out["replay"][1]]):
+            assert arrays[tag + "_replay_ade"].shape == (1,)
+            assert float(arrays[tag + "_replay_ade"][0]) == pytest.approx(row["ade_mean"])
+            assert bool(arrays[tag + "_metric_collision"][0]) == (row["collision_rate"] == 1.0)
 
 
 def test_navigate_containment_uses_the_runs_networks(tmp_path, monkeypatch):

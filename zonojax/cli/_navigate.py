@@ -109,7 +109,9 @@ def register(sub) -> None:
     p.add_argument("--data-dir", default=None, help="ETH/UCY root (default: $ZONOJAX_DATA)")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--npz", default=None, help="save trajectories and per-step stats here "
-                                               "(one file; keys prefixed per run)")
+                                               "(one file; keys prefixed per run: "
+                                               "crowd_planner_peds_, in replay "
+                                               "scene_file_planner_)")
     p.add_argument("--out", default=None, help="write figures (results, frames, GIF) here")
     p.add_argument("--no-gif", action="store_true", help="skip the GIF")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -262,13 +264,7 @@ def run(args) -> int:
                     "min_distance": np.asarray(m.min_distance),
                 })
                 if args.npz:
-                    tag = f"{crowd_name}_{pl_name}_{n}_"
-                    for k, v in res.trajectory._asdict().items():
-                        npz[tag + "traj_" + k] = np.asarray(v)
-                    for k, v in res.metrics._asdict().items():
-                        npz[tag + "metric_" + k] = np.asarray(v)
-                    if med is not None:
-                        npz[tag + "solve_time_s"] = med
+                    _add_npz(npz, f"{crowd_name}_{pl_name}_{n}_", res, solve_time_s=med)
                 fig_runs[(crowd_name, pl_name, n)] = (env, planner, res)
     width = _width(runs)
     print(_header(width))
@@ -395,6 +391,22 @@ def _figures(args, groups, fig_runs, planners) -> None:
         print(f"wrote {path}")
 
 
+def _add_npz(npz: dict, tag: str, res, solve_time_s=None, replay=None) -> None:
+    """One run's arrays for ``--npz`` under ``tag``: ``traj_*`` (the recorded trajectory),
+    ``metric_*`` (per-trial metrics), ``solve_time_s`` (per-trial median, when timed) and,
+    in replay, ``replay_*`` (per-trial ADE/FDE against the replaced person, their floors)."""
+    import numpy as np
+
+    for k, v in res.trajectory._asdict().items():
+        npz[tag + "traj_" + k] = np.asarray(v)
+    for k, v in res.metrics._asdict().items():
+        npz[tag + "metric_" + k] = np.asarray(v)
+    if solve_time_s is not None:
+        npz[tag + "solve_time_s"] = solve_time_s
+    for k, v in (replay or {}).items():
+        npz[tag + "replay_" + k] = np.asarray(v)
+
+
 def _clean(x):
     import math
 
@@ -447,7 +459,7 @@ def run_replay(args) -> int:
                 f"there has a gap-free track of >= {rc.min_frames} frames travelling more "
                 f"than {rc.min_travel} m")
         scene_sets[h] = read
-    rows = []
+    rows, npz = [], {}
     w = _width(runs)
     hdr = (f"{'scene':8s} {'file':16s} {'planner':{w}s} {'trials':>6s} {'ADE m':>6s} "
            f"{'FDE m':>6s} {'floor m':>7s} {'success%':>8s} {'coll%':>6s} {'robot%':>6s} {'min d m':>7s} "
@@ -475,6 +487,8 @@ def run_replay(args) -> int:
                                         label=f"[{h} {scene.name} {pl_name}] ")
                 wall += res.run_s + res.compile_s
                 per_all.append(per)
+                if args.npz:
+                    _add_npz(npz, f"{h}_{scene.name}_{pl_name}_", res, replay=per)
                 s = V.summarize_replay(per)
                 rows.append({"scene": h, "file": scene.name, **tag, **s,
                              "wall_s": res.run_s, "compile_s": res.compile_s})
@@ -506,4 +520,9 @@ def run_replay(args) -> int:
                                 "weights": list(args.weights), "machine": machine_info(),
                                 "total_s": total})
         print(f"wrote {args.json}")
+    if args.npz:
+        import numpy as np
+
+        np.savez_compressed(args.npz, **npz)
+        print(f"wrote {args.npz}")
     return 0

@@ -1,7 +1,7 @@
 """The cost weights W1, W2 and the terminal velocity target are traced problem data
 (``MPCProblem.w_pos``, ``w_heading``, ``v_terminal``): a new weight recompiles nothing and
 moves the plan, batches and ``vmap`` carry one per problem, derivatives w.r.t. them agree
-with re-solving, and ``MPCConfig`` refuses them with a ``TypeError`` naming their new place."""
+with re-solving, and ``MPCConfig`` refuses them with a ``TypeError`` naming their place."""
 
 import dataclasses
 import math
@@ -71,16 +71,13 @@ def test_cost_weights_broadcasts_for_batches():
 
 
 @pytest.mark.parametrize("name", ["w_pos", "w_heading", "v_terminal"])
-def test_config_refuses_the_weights_naming_their_new_place(name):
+def test_config_refuses_the_weights_naming_their_place(name):
     with pytest.raises(TypeError, match=rf"MPCConfig does not take {name}: .*make_problem"):
         mpc.MPCConfig(**{name: 1.0})
     with pytest.raises(TypeError, match=rf"MPCConfig does not take {name}"):
         dataclasses.replace(CFG, **{name: 1.0})
-    with pytest.raises(AttributeError, match=rf"MPCConfig.{name} was removed: .*MPCProblem"):
-        getattr(CFG, name)
+    assert not hasattr(CFG, name)
     assert name not in {f.name for f in dataclasses.fields(mpc.MPCConfig)}
-    with pytest.raises(AttributeError, match="no attribute 'not_a_field'"):
-        CFG.not_a_field  # noqa: B018 - other missing attributes keep the usual message
     hash(CFG)
 
 

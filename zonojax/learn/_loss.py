@@ -115,7 +115,7 @@ def cost_params(dtype=None, **values) -> dict:
     if bad:
         raise TypeError(f"learn.cost_params: unknown cost weight(s) {bad}; expected "
                         f"{sorted(mpc.COST_WEIGHTS)}")
-    return mpc.cost_weights((), dtype, **{**mpc.COST_WEIGHTS, **values})
+    return mpc.cost_weights((), dtype, **values)
 
 
 def sample_problems(nets: dict, batch: PlannerBatch) -> mpc.MPCProblem:

@@ -230,15 +230,6 @@ class MPCConfig:
         """Facet pairs per ego zonotope (4 ESN + 2 body generators)."""
         return 6
 
-    def __getattr__(self, name):
-        # only reached for attributes that do not exist: name the new place of the weights
-        if name in COST_WEIGHTS:
-            raise AttributeError(f"MPCConfig.{name} was removed: the cost weights are traced "
-                                 f"problem data now, MPCProblem.{name} (make_problem(..., "
-                                 f"{name}=...)); the paper's value is "
-                                 f"mpc.COST_WEIGHTS[{name!r}] = {COST_WEIGHTS[name]!r}")
-        raise AttributeError(f"'MPCConfig' object has no attribute {name!r}")
-
 
 # The terminal cost's weights and target (Table II): the defaults of make_problem.
 COST_WEIGHTS = MappingProxyType({"w_pos": 3.0, "w_heading": 1.0, "v_terminal": 0.0})
@@ -251,7 +242,7 @@ def _checked_config_init(self, *args, **kwargs):
     moved = [k for k in COST_WEIGHTS if k in kwargs]
     if moved:
         raise TypeError(f"MPCConfig does not take {', '.join(moved)}: the cost weights are "
-                        "traced problem data now, set with make_problem(..., "
+                        "traced problem data, set with make_problem(..., "
                         + ", ".join(f"{k}=..." for k in moved) + ") or "
                         "problem.replace(...) (MPCProblem fields), so a change recompiles "
                         "nothing")

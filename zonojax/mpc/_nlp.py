@@ -220,12 +220,11 @@ def terminal_cost(ctx: Context, config: MPCConfig, xs):
     weights from the problem (traced).
 
     The heading term is written ``(W2 d) d``, not ``W2 d^2``: XLA:CPU contracts a product
-    feeding an addition into one fused multiply-add, and while the weights were constants
-    the compiler dropped the factor ``1.0`` of ``W2``, leaving ``W1 a + d d``. ``W2 d^2``
-    adds a third product, and where the compiler then fuses ``W2 (d d)`` rather than
-    ``W1 a`` into the addition (it did in the batched solver's candidate ranking) the
-    result is rounded differently; ``(W2 d) d`` keeps the same two products, so the
-    paper's weights give the plans they gave as constants, bit for bit."""
+    feeding an addition into one fused multiply-add, and ``W2 d^2`` has a third product
+    that the compiler may fuse instead of ``W1 a`` (it did in the batched solver's
+    candidate ranking), rounding the batched and the single solves differently;
+    ``(W2 d) d`` keeps two products, and with the paper's weights rounds exactly as the
+    weights-as-constants form ``W1 a + d d`` that the committed results were run with."""
     xn = xs[-1]
     dpos = xn[:2] - ctx.goal
     d = xn[3] - ctx.theta_goal

@@ -129,8 +129,10 @@ def test_weight_gradient_of_the_plan_cost_matches_finite_differences(demo_nets):
     v_terminal)`` against central differences of re-solves, and against the envelope
     theorem (the constraints do not depend on the weights, so at a KKT point the total
     derivative is the partial one); the plan's forward-mode derivative through the solver's
-    iterations (``jax.jacfwd`` and ``plan_jacobian(..., "w_pos")``) against the re-solved
-    plans; ``vmap`` of the gradient over three weight sets, without NaN."""
+    iterations (``plan_jacobian(..., "w_pos")``; ``test_sensitivity.py`` has ``jax.jacfwd``
+    w.r.t. ``w_pos`` and ``w_heading`` in float32) against the re-solved plans (``vmap``
+    of this gradient over samples, the cost weights among its parameters, is
+    ``test_learn.py``'s)."""
     pp, ep = demo_nets
     cfg = mpc.MPCConfig(tol_opt=1e-10, tol_feas=1e-10, max_iter=80, inner_iter=20)
     names = ("w_pos", "w_heading", "v_terminal")
@@ -149,10 +151,8 @@ def test_weight_gradient_of_the_plan_cost_matches_finite_differences(demo_nets):
         sol = mpc.solve(q, cfg)
         assert int(sol.status) == mpc.SOLVED
         grad = np.asarray(jax.jit(jax.grad(optimal_cost))(w0))
-        jac = np.asarray(jax.jit(jax.jacfwd(lambda w: mpc.solve(with_weights(w), cfg).u))(w0))
-        assert jac.shape == (cfg.horizon, 2, 3) and np.all(np.isfinite(jac))
-        np.testing.assert_allclose(np.asarray(mpc.plan_jacobian(q, cfg, "w_pos")), jac[..., 0],
-                                   rtol=1e-9, atol=1e-12)
+        jac = np.asarray(mpc.plan_jacobian(q, cfg, "w_pos"))
+        assert jac.shape == (cfg.horizon, 2) and np.all(np.isfinite(jac))
         h = 1e-4
         fd_cost, fd_u = np.zeros(3), np.zeros((cfg.horizon, 2, 3))
         for j in range(3):
@@ -162,15 +162,10 @@ def test_weight_gradient_of_the_plan_cost_matches_finite_differences(demo_nets):
             fd_cost[j] = (float(up.stats.cost) - float(dn.stats.cost)) / (2 * h)
             fd_u[..., j] = (np.asarray(up.u) - np.asarray(dn.u)) / (2 * h)
         assert np.max(np.abs(fd_u)) > 1e-2  # the weights do move this plan
-        np.testing.assert_allclose(jac, fd_u, atol=1e-5 * (1 + np.max(np.abs(fd_u))))
+        np.testing.assert_allclose(jac, fd_u[..., 0], atol=1e-5 * (1 + np.max(np.abs(fd_u))))
         assert np.all(np.isfinite(grad)) and np.max(np.abs(grad)) > 0.1
         np.testing.assert_allclose(grad, fd_cost, rtol=1e-5, atol=1e-7)
         partial = jax.grad(lambda w: mpc.plan_cost(with_weights(w), cfg, sol.u))(w0)
         np.testing.assert_allclose(grad, np.asarray(partial), rtol=1e-6, atol=1e-9)
         xn = np.asarray(sol.x[-1])
         assert float(partial[2]) == pytest.approx(-2.0 * 3.0 * xn[2], rel=1e-12)
-        ws = jnp.asarray([[3.0, 1.0, 0.0], [6.0, 0.5, 0.3], [1.5, 3.0, 0.8]])
-        grads = np.asarray(jax.jit(jax.vmap(jax.grad(optimal_cost)))(ws))
-        assert grads.shape == (3, 3) and np.all(np.isfinite(grads))
-        np.testing.assert_allclose(grads[0], grad, rtol=1e-9, atol=1e-12)
-        assert not np.allclose(grads[1], grads[0]) and not np.allclose(grads[2], grads[0])

@@ -230,7 +230,12 @@ def _heatmap_points(problem, pts, offsets, config, index):
         return _flat(o), sol.status
 
     def at(pos):
-        (val, status), jac = f(pos), jax.jacfwd(lambda p: f(p)[0])(pos)
+        # one solve for the values and the Jacobian (the primal rides along as aux)
+        def value(p):
+            out = f(p)
+            return out[0], out
+
+        jac, (val, status) = jax.jacfwd(value, has_aux=True)(pos)
         return val, jnp.sqrt(jnp.sum(jac[:2] ** 2)), status
 
     return jax.vmap(at)(pts)

@@ -423,3 +423,39 @@ def test_recovery_brings_a_speed_outside_the_bounds_back(demo_nets):
         else:
             assert fastest < lo and v[0] == pytest.approx(fastest, abs=1e-4)
             assert np.all(np.diff(v) >= -1e-6) and v[-1] >= lo - 1e-3, (v0, v)
+
+
+def test_recovery_observed_never_steps_towards_a_person_within_reach(demo_nets):
+    """A standing robot (it can stay where it is) among one to three people 0.4-0.6 m
+    away, walking at random: with ``recovery_observed`` every recovery's next step keeps or
+    opens the distance to each observed person closer than d + 0.1 m (the robot's
+    displacement projected onto the direction to that person, computed here, is <= 0);
+    without it some recoveries step towards one of them. Every plan is finite."""
+    with pytest.raises(TypeError, match="recovery_observed"):
+        mpc.MPCConfig(recovery_observed=1)
+    pp, ep = demo_nets
+    rng = np.random.default_rng(5)
+    cases = []
+    for _ in range(16):
+        n = int(rng.integers(1, 4))
+        r, a = rng.uniform(0.4, 0.6, n), rng.uniform(-np.pi, np.pi, n)
+        cur = np.stack([r * np.cos(a), r * np.sin(a)], -1)
+        hist = _walking(cur, rng.normal(0.0, 0.25, (n, 2)))
+        cases.append((cur, mpc.make_problem([0.0, 0.0, 0.0, 0.0], rng.uniform(-6, 6, 2), hist,
+                                            pp, ep, max_pedestrians=P)))
+    closing = {}
+    for observed in (False, True):
+        cfg = dataclasses.replace(CFG, recovery_horizon=10, recovery_observed=observed)
+        worst = []
+        for cur, prob in cases:
+            sol = mpc.solve(prob, cfg)
+            assert np.all(np.isfinite(np.asarray(sol.u)))
+            if int(sol.status) != mpc.RECOVERY:
+                continue
+            step = np.asarray(sol.x[1, :2], float)
+            dist = np.linalg.norm(cur, axis=1)
+            worst.append(np.max(np.where(dist < D + 0.1, cur @ step / dist, -np.inf)))
+        closing[observed] = np.asarray(worst)
+    assert closing[True].size >= 8
+    assert np.all(closing[True] <= 1e-6), closing[True]
+    assert np.any(closing[False] > 1e-3), closing[False]

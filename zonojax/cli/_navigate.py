@@ -18,6 +18,7 @@ robot have no networks and run once (``weights`` null).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -89,6 +90,11 @@ def register(sub) -> None:
                         "while it is within this many metres of the best candidate "
                         "(MPCConfig.recovery_hysteresis; default "
                         "zonojax.sim.evaluate.RECOVERY_HYSTERESIS, docs/loop.md)")
+    p.add_argument("--recovery-observed", action=argparse.BooleanOptionalAction, default=None,
+                   help="ESN-MPC keeping d: score recovery plans against the pedestrians' "
+                        "constant-velocity extrapolation as well as the predicted zonotopes "
+                        "(MPCConfig.recovery_observed; default "
+                        "zonojax.sim.evaluate.RECOVERY_OBSERVED, docs/loop.md)")
     p.add_argument("--safety-distance", type=float, default=0.5,
                    help="d (m): a collision is a centre distance below it, and ESN-MPC keeps "
                         "it from the predicted zonotopes (unless --paper-constraints)")
@@ -196,6 +202,10 @@ def run(args) -> int:
         args.recovery_hysteresis = RECOVERY_HYSTERESIS
     if not (math.isfinite(args.recovery_hysteresis) and args.recovery_hysteresis >= 0):
         raise ValueError("--recovery-hysteresis must be a finite number >= 0 (m)")
+    if args.recovery_observed is None:
+        from zonojax.sim.evaluate import RECOVERY_OBSERVED
+
+        args.recovery_observed = RECOVERY_OBSERVED
     # the distance the ESN-MPC planner keeps (None: the paper's rows)
     args.plan_distance = None if args.paper_constraints else args.safety_distance
     if args.replay is not None:
@@ -279,7 +289,8 @@ def run(args) -> int:
                                                      "safety_distance", "ped_penalty",
                                                      "safety_margin", "paper_constraints",
                                                      "plan_distance", "speed_inflation",
-                                                     "recovery_hysteresis")},
+                                                     "recovery_hysteresis",
+                                                     "recovery_observed")},
            "planners": [r[0] for r in runs], "machine": machine_info(), "total_s": total}
     out["config"]["weights"] = list(args.weights)
     out["config"]["lanes"] = lanes  # the ESN-MPC work queue's (None: lockstep)
@@ -333,7 +344,8 @@ def _planner(args, name, holdout, weights, lanes):
     return make_planner(name, holdout, args.capacity, args.ped_penalty, args.safety_margin,
                         lanes, args.plan_distance, speed_inflation=args.speed_inflation,
                         recovery_hysteresis=args.recovery_hysteresis,
-                        weights=weights or "pretrained")
+                        weights=weights or "pretrained",
+                        recovery_observed=args.recovery_observed)
 
 
 def _sources(name, holdout, weights):
@@ -355,7 +367,8 @@ def _safety(args, res, holdout, weights="pretrained") -> dict:
 
     cfg = V.esn_mpc_config(args.ped_penalty, args.safety_margin, args.plan_distance,
                            speed_inflation=args.speed_inflation,
-                           recovery_hysteresis=args.recovery_hysteresis)
+                           recovery_hysteresis=args.recovery_hysteresis,
+                           recovery_observed=args.recovery_observed)
     nets = load_networks(holdout, weights)
     cont = V.prediction_containment(res, nets["ppn"], nets["esn"], cfg)
     contacts = V.first_contacts(res, cont)

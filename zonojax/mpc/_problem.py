@@ -91,6 +91,13 @@ class MPCConfig:
         and right; 0 disables.
         Applies only where the best candidate still loses clearance (else the cheapest plan
         that keeps every row wins, as without it).
+      recovery_observed: with ``safety_distance``, the recovery also scores each candidate
+        against the pedestrians' observed motion: the clearance of step ``q + 1`` is the
+        smaller of its clearance from the predicted zonotope and its distance from the
+        pedestrian's constant-velocity extrapolation (last observed position plus ``q + 1``
+        times its last observed step). A recovery then never steps towards where a person
+        is seen to be going on the strength of a prediction that has them elsewhere;
+        docs/loop.md has the measured effect.
       ped_penalty: ``None`` = pedestrian constraints are hard (augmented Lagrangian);
         a number ``w`` = softened: the cost gets ``w * sum max(0, -margin)^2`` instead
         (the authors softened with a penalty of 100). Violations are reported either way.
@@ -153,6 +160,7 @@ class MPCConfig:
     speed_inflation: float = 0.0
     recovery_horizon: int = 0
     recovery_hysteresis: float = 0.0
+    recovery_observed: bool = False
     ped_penalty: float | None = None
     zonotope_index: int = 0
     max_iter: int = 50
@@ -221,7 +229,7 @@ class MPCConfig:
         integer("cold_starts", 1)
         if self.cold_starts > 2:
             fail("cold_starts", "1 or 2")
-        for name in ("polish", "verbose"):
+        for name in ("polish", "verbose", "recovery_observed"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "a bool (True or False)", TypeError)
 

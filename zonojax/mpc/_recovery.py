@@ -45,6 +45,10 @@ _RECOVERY_TURN_FIRST_SPEEDS = (0.5, 1.0)  # m/s, walked after turning on the spo
 # pedestrian a few mm too close pause forever (each plan "pause, then walk")
 _RECOVERY_FIRST_SLACK = 0.05
 
+# m: with MPCConfig.recovery_observed, a recovery's next step should not walk towards anyone
+# observed closer than safety_distance plus this
+_RECOVERY_NEAR = 0.1
+
 
 def _speed_plan(lip: lipmod.LIPParams, v0, targets):
     """Foot placements ``(len(targets),)``: at each step the one that brings the velocity
@@ -179,6 +183,16 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     need = (config.safety_distance + config.prediction_inflation
             + config.clearance_growth * steps) + ctx.ped_extra  # (P, M)
 
+    observed = config.recovery_observed and ctx.prep.ped_current.shape[0] > 0
+    if observed:  # constant-velocity extrapolation of each observed pedestrian, (P, M, 2)
+        cur = ctx.prep.ped_current
+        ahead = jnp.arange(1, m + 1, dtype=plans.dtype)
+        cv = cur[:, None, :] - ahead[None, :, None] * ctx.prep.ped_past[:, None, -2, :]
+
+    def seen(positions, cv_q):  # (P, K) distance of positions (K, 2) from cv_q (P, K, 2)
+        diff = positions[None, :, :] - cv_q
+        return jnp.sqrt(jnp.sum(diff * diff, axis=-1) + 1e-12)
+
     def score(geo, u):
         xs = rollout(lip, ctx.x0, u)
         # what each step must keep: the next one d itself from the predictions (the
@@ -189,9 +203,21 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         first_step = geo._replace(ped_center=geo.ped_center[:, :1],
                                   ped_gens=geo.ped_gens[:, :1])
         now = clearance(first_step, ctx.x0[None, :2])  # (P, 1)
+        ahead_of = clearance(geo, xs[1:, :2])  # (P, M)
+        approach = jnp.zeros((), xs.dtype)
+        if observed:
+            now = jnp.minimum(now, seen(ctx.x0[:2][None, :], cv[:, :1]))
+            ahead_of = jnp.minimum(ahead_of, seen(xs[1:, :2], cv))
+            # how far the next step walks towards anyone observed within reach of d (m):
+            # a robot that never closes on a person that near makes no contact itself
+            to = cur - ctx.x0[None, :2]
+            dist = jnp.sqrt(jnp.sum(to * to, axis=-1) + 1e-12)
+            closing = jnp.sum((xs[1, :2] - ctx.x0[:2])[None, :] * to, axis=-1) / dist
+            near = live[:, 0] & (dist < config.safety_distance + _RECOVERY_NEAR)
+            approach = -jnp.max(jnp.where(near, jnp.maximum(closing, 0.0), 0.0), initial=0.0)
         keep = jnp.minimum(need, jnp.maximum(now, config.safety_distance))
         keep = keep.at[:, 0].set(config.safety_distance - _RECOVERY_FIRST_SLACK)
-        spare = jnp.where(live, clearance(geo, xs[1:, :2]) - keep, jnp.inf)  # (P, M)
+        spare = jnp.where(live, ahead_of - keep, jnp.inf)  # (P, M)
         shortfall = jnp.sum(jnp.minimum(spare, 0.0))
         # the closed-form rollout's roundoff over M steps reaches ~1e-4 m/s in float32:
         # a speed held at a bound is within it
@@ -201,10 +227,11 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         v_ok = jnp.all(excess <= 0.0)
         first = jnp.where(v_ok, jnp.min(spare[:, 0], initial=jnp.inf), -jnp.inf)
         worst = jnp.where(v_ok, jnp.min(spare[:, 1:], initial=jnp.inf), -jnp.inf)
-        return -jnp.sum(excess), first, worst, shortfall, terminal_cost(ctx, config, xs)
+        return (-jnp.sum(excess), approach, first, worst, shortfall,
+                terminal_cost(ctx, config, xs))
 
     geos = jax.vmap(lambda u: _extended(geometry(ctx, config, u[0, 0, 0]), m))(plans)
-    speed, first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
+    speed, approach, first, worst, short, cost = (a.reshape(-1) for a in jax.vmap(
         lambda g, us: jax.vmap(lambda u: score(g, u))(us))(geos, plans))
     # candidates that keep a row set (the iterations may have failed on the others, the
     # ESN containment, say) count as equal there: among plans that keep every pedestrian
@@ -212,10 +239,10 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     # outside them (up to V_SLACK after a least-violating plan, or further after a crowd
     # left it no plan) takes the candidate that brings its speed back the most, since a LIP
     # speed left beyond what one foot placement can recover grows without bound
-    speed, first, worst, short = (jnp.where(key >= -config.tol_feas, 0.0, key)
-                                  for key in (speed, first, worst, short))
+    speed, approach, first, worst, short = (jnp.where(key >= -config.tol_feas, 0.0, key)
+                                            for key in (speed, approach, first, worst, short))
     tie = jnp.ones_like(worst, bool)
-    for key in (speed, first, worst, short):
+    for key in (speed, approach, first, worst, short):
         key = jnp.where(tie, key, -jnp.inf)
         tie = tie & (key >= jnp.max(key) - 1e-6)
     k = jnp.argmin(jnp.where(tie & jnp.isfinite(cost), cost, jnp.inf))

@@ -21,6 +21,9 @@ SPEED_INFLATION = 0.0
 # m: a recovery keeps following the previous plan while it is within this much of the best
 # candidate (MPCConfig.recovery_hysteresis): docs/loop.md
 RECOVERY_HYSTERESIS = 0.0
+# a recovery is scored against the pedestrians' constant-velocity extrapolation as well as
+# the predicted zonotopes (MPCConfig.recovery_observed): docs/loop.md
+RECOVERY_OBSERVED = False
 
 
 def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
@@ -31,7 +34,8 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
                  recovery_horizon: int = RECOVERY_HORIZON,
                  speed_inflation: float = SPEED_INFLATION,
                  recovery_hysteresis: float = RECOVERY_HYSTERESIS,
-                 weights: str = "pretrained"):
+                 weights: str = "pretrained",
+                 recovery_observed: bool = RECOVERY_OBSERVED):
     """A planner by name. ``safety_distance`` / ``ped_penalty`` / ``safety_margin`` go to
     ESN-MPC's :class:`zonojax.mpc.MPCConfig`: by default the pedestrian rows keep
     Definition 1's ``d = 0.5`` m between the planned positions and the predicted zonotopes,
@@ -60,7 +64,7 @@ def make_planner(name: str, holdout: str = "univ", capacity: int = 30,
         ppn, esn = nets["ppn"], nets["esn"]
         cfg = esn_mpc_config(ped_penalty, safety_margin, safety_distance, clearance_growth,
                              prediction_inflation, recovery_horizon, speed_inflation,
-                             recovery_hysteresis)
+                             recovery_hysteresis, recovery_observed)
         coupled = name == "esn_mpc"
         return esn_mpc(ppn, esn, config=cfg, capacity=capacity, coupled=coupled,
                        lanes=lanes if coupled else None, name=planner_label(name, weights))
@@ -82,10 +86,12 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                    prediction_inflation: float = PREDICTION_INFLATION,
                    recovery_horizon: int = RECOVERY_HORIZON,
                    speed_inflation: float = SPEED_INFLATION,
-                   recovery_hysteresis: float = RECOVERY_HYSTERESIS):
+                   recovery_hysteresis: float = RECOVERY_HYSTERESIS,
+                   recovery_observed: bool = RECOVERY_OBSERVED):
     """The :class:`zonojax.mpc.MPCConfig` of :func:`make_planner`'s ESN-MPC planners
-    (``clearance_growth``, ``prediction_inflation``, ``recovery_horizon`` and
-    ``speed_inflation`` and ``recovery_hysteresis`` only with a ``safety_distance``)."""
+    (``clearance_growth``, ``prediction_inflation``, ``recovery_horizon``,
+    ``speed_inflation``, ``recovery_hysteresis`` and ``recovery_observed`` only with a
+    ``safety_distance``)."""
     from zonojax import mpc
 
     keeps = safety_distance is not None
@@ -95,7 +101,8 @@ def esn_mpc_config(ped_penalty: float | None = None, safety_margin: float = 0.0,
                          prediction_inflation=prediction_inflation if keeps else 0.0,
                          recovery_horizon=recovery_horizon if keeps else 0,
                          speed_inflation=speed_inflation if keeps else 0.0,
-                         recovery_hysteresis=recovery_hysteresis if keeps else 0.0)
+                         recovery_hysteresis=recovery_hysteresis if keeps else 0.0,
+                         recovery_observed=bool(recovery_observed) and keeps)
 
 
 def make_crowd(name: str, holdout: str = "univ"):

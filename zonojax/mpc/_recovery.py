@@ -163,8 +163,11 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
     clipped at 0 where met (so among candidates that keep every row the cheapest wins,
     i.e. progress): the total excess of the planned speeds over the velocity bounds (every
     candidate starts from the robot's actual speed, so one outside the bounds takes the
-    plan that brings it back fastest), the next step's smallest spare clearance (a plan
-    outside the velocity bounds has none), then the smallest over the later steps, then the
+    plan that brings it back fastest); with ``MPCConfig.recovery_observed``, how far the
+    next step walks towards anyone observed within ``safety_distance + 0.1`` m (each
+    clearance then also measured from the pedestrians' constant-velocity extrapolation);
+    the next step's smallest spare clearance (a plan outside the velocity bounds has none),
+    then the smallest over the later steps, then the
     total shortfall over every step and pedestrian, then the lowest cost of the whole
     ``M``-step rollout.
 
@@ -188,6 +191,13 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         cur = ctx.prep.ped_current
         ahead = jnp.arange(1, m + 1, dtype=plans.dtype)
         cv = cur[:, None, :] - ahead[None, :, None] * ctx.prep.ped_past[:, None, -2, :]
+        # unit vectors to the people observed within reach of d, whom the next step should
+        # not walk towards: a robot that never closes on a person that near makes no
+        # contact itself
+        to = cur - ctx.x0[None, :2]
+        dist = jnp.sqrt(jnp.sum(to * to, axis=-1) + 1e-12)
+        toward = to / dist[:, None]
+        near = live[:, 0] & (dist < config.safety_distance + _RECOVERY_NEAR)
 
     def seen(positions, cv_q):  # (P, K) distance of positions (K, 2) from cv_q (P, K, 2)
         diff = positions[None, :, :] - cv_q
@@ -208,12 +218,7 @@ def recovery_plan(ctx: Context, config: MPCConfig, u_best, u_prev=None):
         if observed:
             now = jnp.minimum(now, seen(ctx.x0[:2][None, :], cv[:, :1]))
             ahead_of = jnp.minimum(ahead_of, seen(xs[1:, :2], cv))
-            # how far the next step walks towards anyone observed within reach of d (m):
-            # a robot that never closes on a person that near makes no contact itself
-            to = cur - ctx.x0[None, :2]
-            dist = jnp.sqrt(jnp.sum(to * to, axis=-1) + 1e-12)
-            closing = jnp.sum((xs[1, :2] - ctx.x0[:2])[None, :] * to, axis=-1) / dist
-            near = live[:, 0] & (dist < config.safety_distance + _RECOVERY_NEAR)
+            closing = jnp.sum((xs[1, :2] - ctx.x0[:2])[None, :] * toward, axis=-1)  # (P,) m
             approach = -jnp.max(jnp.where(near, jnp.maximum(closing, 0.0), 0.0), initial=0.0)
         keep = jnp.minimum(need, jnp.maximum(now, config.safety_distance))
         keep = keep.at[:, 0].set(config.safety_distance - _RECOVERY_FIRST_SLACK)

@@ -239,7 +239,8 @@ def test_navigate_containment_uses_the_runs_networks(tmp_path, monkeypatch):
     monkeypatch.setattr(V, "first_contacts", lambda res, cont: [])
     monkeypatch.setattr(V, "contact_breakdown", lambda contacts, names: {})
     args = SimpleNamespace(ped_penalty=None, safety_margin=0.0, plan_distance=0.5,
-                           speed_inflation=0.0, recovery_hysteresis=0.0)
+                           speed_inflation=0.0, recovery_hysteresis=0.0,
+                           recovery_observed=False)
     N._safety(args, None, "univ", "finetuned")
     N._safety(args, None, "univ", "pretrained")
     _assert_same_leaves(seen[0][0], ppn)
